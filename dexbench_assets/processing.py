@@ -1,0 +1,263 @@
+"""Mesh processing: load, validate, scale, repair, decompose into capped convex hulls, mass properties."""
+
+from __future__ import annotations
+
+import io
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import trimesh
+
+from .errors import InvalidMeshError
+
+#: Custom meshes are scaled down (never up) so that their shortest extent is at most this (metres).
+FIT_SHORTEST_M = 0.065
+#: ... and their longest extent at most this (metres).
+FIT_LONGEST_M = 0.130
+#: Fit scales this close to 1 are rounding in float32 mesh files: they are treated as exactly 1.
+FIT_TOLERANCE = 1e-5
+#: Convex pieces with less volume than this fraction of the total are dropped (slivers MuJoCo rejects).
+MIN_PIECE_VOLUME_FRACTION = 1e-6
+#: Absolute floor on a mesh's convex-hull volume (m^3); below it the mesh is considered flat.
+MIN_VOLUME_M3 = 1e-12
+
+
+@dataclass
+class ProcessResult:
+    """Output of :func:`process_mesh`."""
+
+    visual: trimesh.Trimesh
+    hulls: list[trimesh.Trimesh]
+    fit_scale: float
+    coacd_seconds: float
+    repair: dict[str, Any] = field(default_factory=dict)
+
+
+def load_mesh(data: bytes, label: str, file_type: str = "stl") -> trimesh.Trimesh:
+    """Parse mesh bytes into a single triangle mesh.
+
+    Args:
+        data: file contents.
+        label: file name or URL, used in error messages.
+        file_type: trimesh file type (extension without dot).
+
+    Raises:
+        InvalidMeshError: the data is empty, unreadable, or has no finite triangles.
+    """
+    if len(data) == 0:
+        raise InvalidMeshError(f"mesh file {label} is empty (0 bytes)")
+    try:
+        loaded = trimesh.load(io.BytesIO(data), file_type=file_type.lower(), force="mesh", process=False)
+    except Exception as exc:  # trimesh raises many different types on garbage
+        raise InvalidMeshError(f"mesh file {label} could not be read as {file_type}: {exc}") from exc
+    if isinstance(loaded, trimesh.Scene):
+        geoms = [g for g in loaded.dump() if isinstance(g, trimesh.Trimesh)]
+        loaded = trimesh.util.concatenate(geoms) if geoms else trimesh.Trimesh()
+    if not isinstance(loaded, trimesh.Trimesh):
+        raise InvalidMeshError(f"mesh file {label} holds no triangle mesh (got {type(loaded).__name__})")
+    vertices = np.asarray(loaded.vertices, dtype=np.float64)
+    faces = np.asarray(loaded.faces, dtype=np.int64)
+    if len(faces) == 0 or len(vertices) < 4:
+        raise InvalidMeshError(
+            f"mesh file {label} has no usable triangles ({len(vertices)} vertices, {len(faces)} faces)"
+        )
+    if not np.isfinite(vertices).all():
+        raise InvalidMeshError(f"mesh file {label} has non-finite (NaN or inf) vertex coordinates")
+    return trimesh.Trimesh(vertices=vertices, faces=faces, process=False)
+
+
+def repair_mesh(mesh: trimesh.Trimesh, label: str) -> tuple[trimesh.Trimesh, dict[str, Any]]:
+    """Merge vertices, drop degenerate/duplicate faces, make winding consistent and normals outward.
+
+    Raises:
+        InvalidMeshError: nothing is left after removing degenerate faces, or the mesh has no volume.
+    """
+    info: dict[str, Any] = {"input_vertices": len(mesh.vertices), "input_faces": len(mesh.faces)}
+    mesh = trimesh.Trimesh(vertices=mesh.vertices, faces=mesh.faces, process=True)  # merges vertices
+    mesh.update_faces(mesh.nondegenerate_faces(height=1e-12))
+    mesh.update_faces(mesh.unique_faces())
+    mesh.remove_unreferenced_vertices()
+    if len(mesh.faces) == 0:
+        raise InvalidMeshError(f"mesh file {label} is degenerate: every triangle has zero area")
+    hull_volume = _hull_volume(mesh.vertices)
+    if hull_volume < MIN_VOLUME_M3:
+        raise InvalidMeshError(
+            f"mesh file {label} has zero volume (flat or degenerate; "
+            f"convex hull volume {hull_volume:.3g} m^3)"
+        )
+    trimesh.repair.fix_normals(mesh, multibody=True)
+    inverted = False
+    if mesh.volume < 0:  # fix_normals leaves inward normals on open meshes (chips_can, d_marbles)
+        mesh.invert()
+        inverted = True
+    info.update(
+        output_vertices=len(mesh.vertices),
+        output_faces=len(mesh.faces),
+        watertight=bool(mesh.is_watertight),
+        winding_consistent=bool(mesh.is_winding_consistent),
+        inverted=inverted,
+    )
+    return mesh, info
+
+
+def _hull_volume(points: np.ndarray) -> float:
+    try:
+        return float(trimesh.convex.convex_hull(np.asarray(points, dtype=np.float64)).volume)
+    except Exception:  # qhull fails on flat / collinear input
+        return 0.0
+
+
+def fit_scale(extents: Sequence[float]) -> float:
+    """Uniform scale that fits a mesh with these extents into the benchmark's size rule (never > 1)."""
+    ext = np.sort(np.asarray(extents, dtype=np.float64))
+    scale = float(min(1.0, FIT_SHORTEST_M / ext[0], FIT_LONGEST_M / ext[-1]))
+    return 1.0 if scale >= 1.0 - FIT_TOLERANCE else scale
+
+
+def farthest_point_indices(points: np.ndarray, count: int) -> np.ndarray:
+    """Deterministic farthest-point sampling; starts at the point farthest from the centroid."""
+    points = np.asarray(points, dtype=np.float64)
+    if count >= len(points):
+        return np.arange(len(points))
+    first = int(np.argmax(np.linalg.norm(points - points.mean(axis=0), axis=1)))
+    chosen = [first]
+    dist = np.linalg.norm(points - points[first], axis=1)
+    for _ in range(count - 1):
+        nxt = int(np.argmax(dist))
+        chosen.append(nxt)
+        dist = np.minimum(dist, np.linalg.norm(points - points[nxt], axis=1))
+    return np.sort(np.asarray(chosen))
+
+
+def capped_hull(points: np.ndarray, max_vertices: int) -> trimesh.Trimesh | None:
+    """Convex hull of ``points`` with at most ``max_vertices`` vertices (None if degenerate)."""
+    try:
+        hull = trimesh.convex.convex_hull(np.asarray(points, dtype=np.float64))
+    except Exception:
+        return None
+    if len(hull.vertices) > max_vertices:
+        idx = farthest_point_indices(hull.vertices, max_vertices)
+        try:
+            hull = trimesh.convex.convex_hull(hull.vertices[idx])
+        except Exception:
+            return None
+    if len(hull.faces) < 4 or not np.isfinite(hull.volume) or hull.volume <= 0:
+        return None
+    return hull
+
+
+def coacd_pieces(mesh: trimesh.Trimesh, params: Any) -> list[np.ndarray]:
+    """Run CoACD on ``mesh`` with the knobs of ``params``; return each piece's vertices."""
+    import coacd
+
+    coacd.set_log_level("error")
+    cmesh = coacd.Mesh(np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64))
+    parts = coacd.run_coacd(
+        cmesh,
+        threshold=params.coacd_threshold,
+        max_convex_hull=params.coacd_max_convex_hull,
+        preprocess_mode=params.coacd_preprocess_mode,
+        preprocess_resolution=params.coacd_preprocess_resolution,
+        resolution=params.coacd_resolution,
+        mcts_nodes=params.coacd_mcts_nodes,
+        mcts_iterations=params.coacd_mcts_iterations,
+        mcts_max_depth=params.coacd_mcts_max_depth,
+        pca=params.coacd_pca,
+        merge=params.coacd_merge,
+        decimate=False,
+        seed=params.coacd_seed,
+    )
+    return [np.asarray(v, dtype=np.float64) for v, _f in parts]
+
+
+def collision_hulls(
+    mesh: trimesh.Trimesh, params: Any, label: str, pieces: list[np.ndarray] | None = None
+) -> tuple[list[trimesh.Trimesh], float]:
+    """Convex collision pieces of ``mesh`` for ``params``; each capped to ``params.max_hull_vertices``.
+
+    Returns:
+        The hulls and the seconds spent in CoACD (0 for ``convex_hull``).
+    """
+    seconds = 0.0
+    if params.collision == "convex_hull":
+        pieces = [np.asarray(mesh.vertices)]
+    elif pieces is None:
+        start = time.perf_counter()
+        pieces = coacd_pieces(mesh, params)
+        seconds = time.perf_counter() - start
+    hulls = [h for h in (capped_hull(p, params.max_hull_vertices) for p in pieces) if h is not None]
+    if hulls:
+        total = sum(h.volume for h in hulls)
+        hulls = [h for h in hulls if h.volume >= MIN_PIECE_VOLUME_FRACTION * total]
+    if not hulls:  # CoACD gave nothing usable: fall back to the single convex hull
+        fallback = capped_hull(mesh.vertices, params.max_hull_vertices)
+        if fallback is None:
+            raise InvalidMeshError(f"mesh file {label} has no convex hull with volume (flat mesh?)")
+        hulls = [fallback]
+    return hulls, seconds
+
+
+def process_mesh(
+    data: bytes,
+    label: str,
+    params: Any,
+    *,
+    mesh_scale: Sequence[float] = (1.0, 1.0, 1.0),
+    apply_fit_rule: bool = False,
+    file_type: str = "stl",
+) -> ProcessResult:
+    """Full processing of one source file: load, validate, scale, fit, repair, decompose."""
+    mesh = load_mesh(data, label, file_type)
+    scale = np.asarray(mesh_scale, dtype=np.float64)
+    mesh.apply_transform(np.diag([*scale, 1.0]))
+    factor = 1.0
+    if apply_fit_rule:
+        ext = mesh.extents
+        if np.min(ext) <= 0:
+            raise InvalidMeshError(f"mesh file {label} is flat (extents {ext.tolist()})")
+        factor = fit_scale(ext)
+        if factor != 1.0:
+            mesh.apply_scale(factor)
+    mesh, info = repair_mesh(mesh, label)
+    hulls, seconds = collision_hulls(mesh, params, label)
+    return ProcessResult(visual=mesh, hulls=hulls, fit_scale=factor, coacd_seconds=seconds, repair=info)
+
+
+def mass_properties(hulls: Sequence[trimesh.Trimesh], density: float) -> dict[str, Any]:
+    """Mass, centre of mass, inertia about the COM (mesh frame) and volume, summed over convex pieces."""
+    masses = np.array([density * h.volume for h in hulls])
+    coms = np.array([h.center_mass for h in hulls])
+    total = float(masses.sum())
+    com = (masses[:, None] * coms).sum(axis=0) / total
+    inertia = np.zeros((3, 3))
+    for h, m, c in zip(hulls, masses, coms, strict=True):
+        d = c - com
+        inertia += density * np.asarray(h.moment_inertia) + m * (np.dot(d, d) * np.eye(3) - np.outer(d, d))
+    inertia = 0.5 * (inertia + inertia.T)
+    return {
+        "mass": total,
+        "center_of_mass": com.tolist(),
+        "inertia": inertia.tolist(),
+        "volume": float(sum(h.volume for h in hulls)),
+    }
+
+
+def write_binary_stl(mesh: trimesh.Trimesh, path: Path) -> None:
+    """Write a deterministic binary STL (fixed header, float32, normals from the faces)."""
+    tris = np.asarray(mesh.vertices, dtype=np.float64)[np.asarray(mesh.faces)]
+    normals = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
+    norm = np.linalg.norm(normals, axis=1, keepdims=True)
+    normals = np.divide(normals, norm, out=np.zeros_like(normals), where=norm > 0)
+    record = np.dtype([("n", "<f4", 3), ("v", "<f4", (3, 3)), ("attr", "<u2")])
+    out = np.zeros(len(tris), dtype=record)
+    out["n"] = normals
+    out["v"] = tris
+    header = b"dexbench binary STL".ljust(80, b" ")
+    with open(path, "wb") as fh:
+        fh.write(header)
+        fh.write(np.uint32(len(tris)).tobytes())
+        fh.write(out.tobytes())

@@ -1,0 +1,151 @@
+"""Where source meshes come from, how they are fetched, and how they are verified."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import pathlib
+import time
+import urllib.error
+import urllib.parse
+import urllib.request
+from dataclasses import dataclass
+
+from .errors import ChecksumMismatchError, MissingSourceError
+from .spec import DEFAULT_BASE_URL, UPSTREAM_COMMIT, UPSTREAM_REPO, MeshRequest
+
+ENV_SOURCE = "DEXBENCH_ASSET_SOURCE"
+ENV_ALLOW_UNVERIFIED = "DEXBENCH_ALLOW_UNVERIFIED"
+HTTP_TIMEOUT_S = 60.0
+HTTP_ATTEMPTS = 3
+
+
+def git_blob_sha1(data: bytes) -> str:
+    """Git's blob SHA-1 of ``data`` (sha1 of ``b"blob <size>"``, a NUL byte, then ``data``)."""
+    h = hashlib.sha1(b"blob %d\0" % len(data))
+    h.update(data)
+    return h.hexdigest()
+
+
+def asset_source() -> str:
+    """``$DEXBENCH_ASSET_SOURCE`` (folder, file:// URL or http(s) base URL), else the pinned upstream URL."""
+    value = os.environ.get(ENV_SOURCE, "").strip()
+    return value or DEFAULT_BASE_URL
+
+
+def allowed_unverified() -> frozenset[str]:
+    """Object names listed in ``$DEXBENCH_ALLOW_UNVERIFIED`` (``*`` allows all)."""
+    raw = os.environ.get(ENV_ALLOW_UNVERIFIED, "")
+    return frozenset(p.strip() for p in raw.split(",") if p.strip())
+
+
+def is_unverified_allowed(name: str) -> bool:
+    """Whether the user opted in to using an unverified file for object ``name``."""
+    allowed = allowed_unverified()
+    return "*" in allowed or name in allowed
+
+
+def _is_url(source: str) -> bool:
+    return urllib.parse.urlsplit(source).scheme.lower() in ("http", "https")
+
+
+def _local_root(source: str) -> pathlib.Path:
+    if source.lower().startswith("file:"):
+        parts = urllib.parse.urlsplit(source)
+        return pathlib.Path(urllib.request.url2pathname(parts.path))
+    return pathlib.Path(source).expanduser()
+
+
+@dataclass(frozen=True)
+class SourceFile:
+    """Bytes of one source mesh plus where they came from and whether they were verified."""
+
+    data: bytes
+    location: str
+    git_sha1: str
+    verified: bool | None  # None: user mesh with no expected checksum
+    seconds: float
+
+
+_FIX = (
+    f"Set {ENV_SOURCE} to a folder holding the geometry-dex meshes (the folder dex_envs/assets/stls/hand/ of "
+    f"{UPSTREAM_REPO} at commit {UPSTREAM_COMMIT}), or check your network connection."
+)
+
+
+def locate(request: MeshRequest, source: str | None = None) -> str:
+    """The path or URL the request's source file is read from."""
+    if request.local_path is not None:
+        return request.local_path
+    source = asset_source() if source is None else source
+    assert request.relpath is not None
+    if _is_url(source):
+        return source.rstrip("/") + "/" + urllib.parse.quote(request.relpath)
+    return str(_local_root(source) / request.relpath)
+
+
+def _fetch_url(url: str, name: str) -> bytes:
+    last: Exception | None = None
+    for attempt in range(HTTP_ATTEMPTS):
+        try:
+            with urllib.request.urlopen(url, timeout=HTTP_TIMEOUT_S) as resp:
+                return resp.read()
+        except urllib.error.HTTPError as exc:
+            if exc.code == 404 or 400 <= exc.code < 500:
+                raise MissingSourceError(
+                    f"could not fetch the mesh of object {name!r}: HTTP {exc.code} {exc.reason} for {url}. "
+                    + _FIX
+                ) from exc
+            last = exc
+        except (urllib.error.URLError, TimeoutError, ConnectionError, OSError) as exc:
+            last = exc
+        time.sleep(0.5 * (attempt + 1))
+    reason = getattr(last, "reason", last)
+    raise MissingSourceError(
+        f"could not fetch the mesh of object {name!r} from {url} after {HTTP_ATTEMPTS} attempts: {reason}. "
+        + _FIX
+    ) from last
+
+
+def read_source(request: MeshRequest, source: str | None = None) -> SourceFile:
+    """Fetch and verify the request's source file.
+
+    Raises:
+        MissingSourceError: the file does not exist / cannot be downloaded.
+        ChecksumMismatchError: the file's git blob SHA-1 differs from the expected one and the object is not
+            listed in ``$DEXBENCH_ALLOW_UNVERIFIED``.
+    """
+    start = time.perf_counter()
+    location = locate(request, source)
+    if request.local_path is not None:
+        path = pathlib.Path(location)
+        if not path.is_file():
+            raise MissingSourceError(f"mesh file of custom object {request.name!r} not found: {path}")
+        data = path.read_bytes()
+        return SourceFile(data, location, git_blob_sha1(data), None, time.perf_counter() - start)
+    if _is_url(location):
+        data = _fetch_url(location, request.name)
+    else:
+        path = pathlib.Path(location)
+        if not path.is_file():
+            root = _local_root(asset_source() if source is None else source)
+            where = "" if root.is_dir() else f" (the source folder {root} does not exist)"
+            raise MissingSourceError(
+                f"mesh file of object {request.name!r} not found: expected {path}{where}. "
+                f"It is {request.relpath} in the pinned upstream folder {DEFAULT_BASE_URL}. " + _FIX
+            )
+        try:
+            data = path.read_bytes()
+        except OSError as exc:
+            msg = f"cannot read mesh file of object {request.name!r} at {path}: {exc}"
+            raise MissingSourceError(msg) from exc
+    actual = git_blob_sha1(data)
+    verified = actual == request.git_sha1
+    if not verified and not is_unverified_allowed(request.name):
+        raise ChecksumMismatchError(
+            f"checksum mismatch for object {request.name!r}: {location} has git blob SHA-1 {actual}, "
+            f"expected {request.git_sha1} (the file at {UPSTREAM_REPO}@{UPSTREAM_COMMIT}). "
+            f"Re-download it from {DEFAULT_BASE_URL}{request.relpath}, or, if you trust this file, "
+            f"opt in with {ENV_ALLOW_UNVERIFIED}={request.name} (comma-separated names, or * for all)."
+        )
+    return SourceFile(data, location, actual, verified, time.perf_counter() - start)
