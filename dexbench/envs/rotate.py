@@ -1,0 +1,287 @@
+"""``DexRotate``: the Shadow hand rotates one object about z to a goal orientation (the one env class).
+
+Version history (an id's dynamics, observation and reward are a contract):
+
+- ``v0``: the paper's task (the original code's ``<object>-rotate-v1``) on mujoco 4: 0.002 s timestep,
+  20 substeps (25 Hz), 100 steps; 20-d absolute joint-position action; 61-d state, 4-d quaternion goal;
+  sparse {0, 1} reward within 0.1 rad (``reward_type="dense"``: minus the angle); object spawned above the
+  palm with N(0, 0.005 m) position noise and uniform yaw, goal yaw uniform and independent.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium import spaces
+
+from dexbench import hand, scene
+from dexbench.envs.config import CollisionMode, RewardType, RotateConfig
+from dexbench.models import ObjectModel, hand_joint_slices, object_model
+from dexbench.rotations import quat_angle, quat_angle_scalar, yaw_quat
+
+OBS_DIM = 61
+GOAL_DIM = 4
+ACTION_DIM = 20
+REWARD_TYPES: tuple[RewardType, ...] = ("sparse", "dense")
+_STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
+
+
+class ResetError(RuntimeError):
+    """The object could not be placed stably on the hand within the configured attempts."""
+
+
+class DexRotateEnv(gym.Env):
+    """Rotate an object held on the Shadow hand's palm to a goal yaw.
+
+    Observation (``Dict``): ``observation`` (61,) = hand joint positions (24), hand joint velocities (24),
+    object position (3, its centre of mass, world frame), object quaternion (4, w x y z), object linear
+    velocity (3, world frame), object angular velocity (3, object frame: MuJoCo's free-joint velocity);
+    ``achieved_goal`` (4,) the object's quaternion; ``desired_goal`` (4,) the goal quaternion.
+
+    Action: ``Box(-1, 1, (20,))`` absolute joint-position targets, mapped to each actuator's control range
+    as ``centre + a * half_range``.
+
+    Args:
+        object_name: one of the 114 benchmark objects, or a registered custom object.
+        collision: ``"coacd"`` (convex decomposition, default) or ``"convex_hull"`` (one hull: the
+            original code's physics).
+        reward_type: ``"sparse"`` (1 within ``success_threshold`` rad, else 0) or ``"dense"`` (minus angle).
+        config: a :class:`RotateConfig` or a dict of overrides.
+        render_mode: ``None`` or ``"rgb_array"`` (offscreen; set ``MUJOCO_GL=egl`` or ``osmesa`` headless).
+        width: image width for rendering.
+        height: image height for rendering.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 25}
+
+    def __init__(
+        self,
+        object_name: str = "cube",
+        collision: CollisionMode = "coacd",
+        reward_type: RewardType = "sparse",
+        config: RotateConfig | Mapping[str, Any] | None = None,
+        render_mode: str | None = None,
+        width: int = 256,
+        height: int = 256,
+    ) -> None:
+        if reward_type not in REWARD_TYPES:
+            raise ValueError(f"reward_type must be one of {REWARD_TYPES}, got {reward_type!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}")
+        self._init_kwargs = dict(
+            object_name=object_name, collision=collision, reward_type=reward_type, config=config,
+            render_mode=render_mode, width=width, height=height,
+        )  # fmt: skip
+        self.config = RotateConfig.from_value(config)
+        self.reward_type = reward_type
+        self.collision = collision
+        self.render_mode = render_mode
+        self.width, self.height = int(width), int(height)
+        self._renderer: mujoco.Renderer | None = None
+
+        inf = np.inf
+        self.observation_space = spaces.Dict(
+            {
+                "observation": spaces.Box(-inf, inf, (OBS_DIM,), np.float64),
+                "achieved_goal": spaces.Box(-inf, inf, (GOAL_DIM,), np.float64),
+                "desired_goal": spaces.Box(-inf, inf, (GOAL_DIM,), np.float64),
+            }
+        )
+        self.action_space = spaces.Box(-1.0, 1.0, (ACTION_DIM,), np.float32)
+        self._load(object_name)
+
+    # ----------------------------------------------------------------------------------------------- model
+    def _load(self, object_name: str) -> None:
+        """Switch to the compiled scene of ``object_name`` (new ``MjData``; the model is shared)."""
+        self._object: ObjectModel = object_model(object_name, self.collision, self.config.spawn_clearance)
+        self.model = self._object.model
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        self._hand_q, self._hand_v, self._obj_q, self._obj_v = hand_joint_slices(m)
+        self._act_ids = np.array([m.actuator(a).id for a in hand.ACTUATORS])
+        if not np.array_equal(self._act_ids, np.arange(ACTION_DIM)):
+            raise RuntimeError("actuator order differs from dexbench.hand.ACTUATORS; the hand model changed")
+        lo, hi = m.actuator_ctrlrange[:, 0].copy(), m.actuator_ctrlrange[:, 1].copy()
+        self._ctrl_center, self._ctrl_half = (hi + lo) / 2.0, (hi - lo) / 2.0
+        self._obj_body = m.body(scene.OBJECT_BODY).id
+        self._obj_geoms = np.flatnonzero(m.geom_bodyid == self._obj_body)
+        self._mocap = int(m.body_mocapid[m.body(scene.TARGET_BODY).id])
+        self._goal = np.array([1.0, 0.0, 0.0, 0.0])
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    @property
+    def object_name(self) -> str:
+        """Name of the object in the hand."""
+        return self._object.spec.name
+
+    @property
+    def object_model(self) -> ObjectModel:
+        """The current object's compiled scene and prepared geometry."""
+        return self._object
+
+    @property
+    def goal(self) -> np.ndarray:
+        """Current goal quaternion (copy)."""
+        return self._goal.copy()
+
+    # ------------------------------------------------------------------------------------------ gym API
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """Place the object above the palm, let it settle with zero action, and draw a goal yaw."""
+        super().reset(seed=seed)
+        cfg = self.config
+        for _ in range(cfg.max_reset_attempts):
+            if self._try_reset():
+                break
+        else:
+            raise ResetError(
+                f"{self.object_name}: the object did not come to rest on the hand in {cfg.max_reset_attempts}"
+                f" attempts (spawn {self._object.spawn_pos}, drop_height {cfg.drop_height}); check the prepared"
+                " asset (`dexbench assets verify`) or raise RotateConfig.max_reset_attempts"
+            )
+        self._goal = yaw_quat(self.np_random.uniform(*cfg.goal_yaw_range))
+        self.data.mocap_quat[self._mocap] = self._goal
+        mujoco.mj_forward(self.model, self.data)
+        obs = self._get_obs()
+        return obs, self._info(obs)
+
+    def _try_reset(self) -> bool:
+        m, d, cfg = self.model, self.data, self.config
+        mujoco.mj_resetData(m, d)
+        pos = np.asarray(self._object.spawn_pos) + self.np_random.normal(0.0, cfg.position_noise, size=3)
+        if not self._place_object(pos, yaw_quat(self.np_random.uniform(*cfg.init_yaw_range))):
+            return False
+        d.ctrl[:] = self._ctrl_center
+        for _ in range(cfg.settle_steps):
+            mujoco.mj_step(m, d, nstep=cfg.n_substeps)
+        finite = bool(np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all())
+        return finite and not self._dropped()
+
+    def _place_object(self, pos: np.ndarray, quat: np.ndarray) -> bool:
+        """Put the object at ``pos``/``quat``, lifted out of any penetration deeper than the tolerance."""
+        m, d, cfg = self.model, self.data, self.config
+        d.qpos[self._obj_q] = np.concatenate([pos, quat])
+        for _ in range(10):
+            mujoco.mj_forward(m, d)
+            depth = self._penetration()
+            if depth <= cfg.max_penetration:
+                return True
+            d.qpos[self._obj_q.start + 2] += depth + cfg.spawn_clearance
+        return False
+
+    def _penetration(self) -> float:
+        """Deepest penetration (m, >= 0) between the object and anything else in the current contacts."""
+        d = self.data
+        if d.ncon == 0:
+            return 0.0
+        geoms = d.contact.geom[: d.ncon]
+        involved = np.isin(geoms, self._obj_geoms).any(axis=1)
+        dist = d.contact.dist[: d.ncon][involved]
+        return float(max(0.0, -dist.min())) if dist.size else 0.0
+
+    def _dropped(self) -> bool:
+        return bool(self.data.xipos[self._obj_body, 2] < self.config.drop_height)
+
+    def step(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
+        """Apply joint-position targets for ``n_substeps`` physics steps."""
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != (ACTION_DIM,):
+            raise ValueError(f"action must have shape ({ACTION_DIM},), got {a.shape}")
+        self.data.ctrl[:] = self._ctrl_center + np.clip(a, -1.0, 1.0) * self._ctrl_half
+        mujoco.mj_step(self.model, self.data, nstep=self.config.n_substeps)
+        obs = self._get_obs()
+        info = self._info(obs)
+        if self.reward_type == "sparse":
+            reward = float(info["is_success"])
+        else:
+            reward = -info["rotation_error"]
+        return obs, reward, False, False, info
+
+    def _get_obs(self) -> dict[str, np.ndarray]:
+        d = self.data
+        quat = d.qpos[self._obj_q][3:]
+        observation = np.concatenate(
+            (d.qpos[self._hand_q], d.qvel[self._hand_v], d.qpos[self._obj_q], d.qvel[self._obj_v])
+        )
+        return {"observation": observation, "achieved_goal": quat.copy(), "desired_goal": self._goal.copy()}
+
+    def _info(self, obs: dict[str, np.ndarray]) -> dict[str, Any]:
+        angle = quat_angle_scalar(obs["achieved_goal"], obs["desired_goal"])
+        return {
+            "is_success": angle < self.config.success_threshold,
+            "rotation_error": angle,
+            "dropped": self._dropped(),
+            "object": self.object_name,
+        }
+
+    def compute_reward(
+        self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any = None
+    ) -> np.ndarray | float:
+        """Reward for (batches of) achieved and desired quaternions, as ``step`` gives it (for HER)."""
+        angle = quat_angle(achieved_goal, desired_goal)
+        if self.reward_type == "sparse":
+            reward = (angle < self.config.success_threshold).astype(np.float64)
+        else:
+            reward = -angle
+        return float(reward) if np.ndim(reward) == 0 else reward
+
+    def compute_terminated(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any = None) -> bool:
+        """Episodes never terminate early (the paper's protocol); only the time limit ends them."""
+        return False
+
+    def compute_truncated(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any = None) -> bool:
+        """Truncation is left to gymnasium's ``TimeLimit`` wrapper."""
+        return False
+
+    # ------------------------------------------------------------------------------------------ render
+    def render(self) -> np.ndarray | None:
+        """An RGB image (height, width, 3) of the hand, the object and the translucent goal copy."""
+        if self.render_mode is None:
+            gym.logger.warn("render() called without render_mode; pass render_mode='rgb_array'")
+            return None
+        if self._renderer is None:
+            self._renderer = mujoco.Renderer(self.model, height=self.height, width=self.width)
+            self._camera = mujoco.MjvCamera()
+            self._camera.lookat[:] = (hand.OBJECT_XY[0] + 0.07, hand.OBJECT_XY[1] + 0.03, 0.17)
+            self._camera.distance, self._camera.azimuth, self._camera.elevation = 0.5, 55.0, -25.0
+        self._renderer.update_scene(self.data, camera=self._camera)
+        return self._renderer.render()
+
+    def close(self) -> None:
+        """Release the renderer."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    # ------------------------------------------------------------------------------------- pickling
+    def __getstate__(self) -> dict[str, Any]:
+        size = mujoco.mj_stateSize(self.model, _STATE_SPEC)
+        state = np.empty(size)
+        mujoco.mj_getState(self.model, self.data, state, _STATE_SPEC)
+        return {
+            "init_kwargs": self._init_kwargs,
+            "object_name": self.object_name,
+            "sim_state": state,
+            "goal": self._goal.copy(),
+            "np_random": self.np_random.bit_generator.state if self._np_random is not None else None,
+        }
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__init__(**state["init_kwargs"])
+        if state["object_name"] != self.object_name:
+            self._load(state["object_name"])
+        mujoco.mj_setState(self.model, self.data, state["sim_state"], _STATE_SPEC)
+        self._goal = state["goal"]
+        self.data.mocap_quat[self._mocap] = self._goal
+        mujoco.mj_forward(self.model, self.data)
+        if state["np_random"] is not None:
+            self._np_random = np.random.Generator(np.random.PCG64())
+            self._np_random.bit_generator.state = state["np_random"]
+

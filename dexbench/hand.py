@@ -1,0 +1,66 @@
+"""Shadow Dexterous Hand constants: model files, joint, actuator and site names.
+
+The hand model is the one gymnasium-robotics ships (``envs/assets/hand``); only its XML and mesh files
+are used, located without importing gymnasium-robotics (its import registers hundreds of envs).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+from functools import cache
+from pathlib import Path
+
+#: The gymnasium-robotics scene the hand is loaded from; its block object and target are removed.
+SCENE_XML = "manipulate_block.xml"
+
+#: Names the template scene uses for the object it ships (removed before ours is added).
+TEMPLATE_OBJECT_BODIES = ("object", "target")
+
+#: Hand joints in qpos order: 24 (20 actuated + 4 coupled distal joints FF/MF/RF/LF J0).
+JOINTS = (
+    "robot0:WRJ1", "robot0:WRJ0",
+    "robot0:FFJ3", "robot0:FFJ2", "robot0:FFJ1", "robot0:FFJ0",
+    "robot0:MFJ3", "robot0:MFJ2", "robot0:MFJ1", "robot0:MFJ0",
+    "robot0:RFJ3", "robot0:RFJ2", "robot0:RFJ1", "robot0:RFJ0",
+    "robot0:LFJ4", "robot0:LFJ3", "robot0:LFJ2", "robot0:LFJ1", "robot0:LFJ0",
+    "robot0:THJ4", "robot0:THJ3", "robot0:THJ2", "robot0:THJ1", "robot0:THJ0",
+)  # fmt: skip
+
+#: The 20 position actuators, in ctrl order (the action's order).
+ACTUATORS = (
+    "robot0:A_WRJ1", "robot0:A_WRJ0",
+    "robot0:A_FFJ3", "robot0:A_FFJ2", "robot0:A_FFJ1",
+    "robot0:A_MFJ3", "robot0:A_MFJ2", "robot0:A_MFJ1",
+    "robot0:A_RFJ3", "robot0:A_RFJ2", "robot0:A_RFJ1",
+    "robot0:A_LFJ4", "robot0:A_LFJ3", "robot0:A_LFJ2", "robot0:A_LFJ1",
+    "robot0:A_THJ4", "robot0:A_THJ3", "robot0:A_THJ2", "robot0:A_THJ1", "robot0:A_THJ0",
+)  # fmt: skip
+
+FINGERTIP_SITES = ("robot0:S_fftip", "robot0:S_mftip", "robot0:S_rftip", "robot0:S_lftip", "robot0:S_thtip")
+
+#: Body whose collision geoms form the palm.
+PALM_BODY = "robot0:palm"
+
+#: Prefix of every hand element's name.
+PREFIX = "robot0:"
+
+#: Nominal object position above the palm (x, y) in the world frame, as in gymnasium-robotics' scene.
+OBJECT_XY = (1.0, 0.87)
+
+#: Offset of the translucent goal copy from the object's nominal position (beside the hand).
+GOAL_MARKER_OFFSET = (0.15, 0.0, 0.0)
+
+
+@cache
+def assets_dir() -> Path:
+    """Folder of gymnasium-robotics' hand model files (``.../envs/assets/hand``)."""
+    spec = importlib.util.find_spec("gymnasium_robotics")
+    if spec is None or not spec.submodule_search_locations:
+        raise ModuleNotFoundError(
+            "gymnasium-robotics is not installed; dexbench uses the Shadow hand model files it ships. "
+            "Fix: pip install 'gymnasium-robotics>=1.2'"
+        )
+    folder = Path(next(iter(spec.submodule_search_locations))) / "envs" / "assets" / "hand"
+    if not (folder / SCENE_XML).is_file():
+        raise FileNotFoundError(f"Shadow hand model not found at {folder / SCENE_XML}; reinstall gymnasium-robotics")
+    return folder

@@ -1,0 +1,34 @@
+"""Register every ``DexRotate-<object>-v0`` id from data (one loop; kwargs are plain JSON)."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+
+from dexbench.objects import ALL_OBJECTS
+
+ENV_VERSION = 0
+MAX_EPISODE_STEPS = 100
+ENTRY_POINT = "dexbench.envs.rotate:DexRotateEnv"
+
+
+def env_id(object_name: str, version: int = ENV_VERSION) -> str:
+    """The gymnasium id of the rotate task on ``object_name``."""
+    return f"DexRotate-{object_name}-v{version}"
+
+
+def register_rotate_env(object_name: str) -> str:
+    """Register ``DexRotate-<object_name>-v0`` (idempotent) and return its id."""
+    env = env_id(object_name)
+    if env not in gym.registry:
+        gym.register(
+            id=env,
+            entry_point=ENTRY_POINT,
+            max_episode_steps=MAX_EPISODE_STEPS,
+            kwargs={"object_name": object_name},
+        )
+    return env
+
+
+def register_all() -> list[str]:
+    """Register the ids of all 114 benchmark objects."""
+    return [register_rotate_env(name) for name in ALL_OBJECTS]

@@ -1,0 +1,33 @@
+"""Quaternion helpers (MuJoCo order: w, x, y, z)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def yaw_quat(yaw: float) -> np.ndarray:
+    """Unit quaternion of a rotation by ``yaw`` radians about the world z axis."""
+    return np.array([math.cos(yaw / 2.0), 0.0, 0.0, math.sin(yaw / 2.0)])
+
+
+def quat_angle(q1: np.ndarray, q2: np.ndarray) -> np.ndarray:
+    """Rotation angle (rad, in [0, pi]) between orientations ``q1`` and ``q2`` of shape (..., 4).
+
+    ``q`` and ``-q`` are the same orientation: the angle uses ``|<q1, q2>|``. Inputs need not be unit.
+    """
+    q1 = np.asarray(q1, dtype=np.float64)
+    q2 = np.asarray(q2, dtype=np.float64)
+    dot = np.abs(np.sum(q1 * q2, axis=-1))
+    norms = np.linalg.norm(q1, axis=-1) * np.linalg.norm(q2, axis=-1)
+    return 2.0 * np.arccos(np.clip(dot / norms, 0.0, 1.0))
+
+
+def quat_angle_scalar(q1: np.ndarray, q2: np.ndarray) -> float:
+    """:func:`quat_angle` for two single quaternions, without numpy's per-call overhead (hot path)."""
+    a0, a1, a2, a3 = (float(v) for v in q1)
+    b0, b1, b2, b3 = (float(v) for v in q2)
+    dot = abs(a0 * b0 + a1 * b1 + a2 * b2 + a3 * b3)
+    norms = math.sqrt((a0 * a0 + a1 * a1 + a2 * a2 + a3 * a3) * (b0 * b0 + b1 * b1 + b2 * b2 + b3 * b3))
+    return 2.0 * math.acos(min(1.0, dot / norms))

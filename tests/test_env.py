@@ -1,0 +1,224 @@
+import copy
+import os
+import pickle
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from scipy.spatial.transform import Rotation
+
+import dexbench
+from dexbench import hand
+from dexbench.envs.config import RotateConfig
+from dexbench.envs.rotate import DexRotateEnv
+
+pytestmark = pytest.mark.needs_meshes
+
+
+def _rollout(env, seed, steps=15, action_seed=123):
+    rng = np.random.default_rng(action_seed)
+    obs, _ = env.reset(seed=seed)
+    frames = [obs["observation"].copy(), obs["desired_goal"].copy()]
+    for _ in range(steps):
+        obs, reward, terminated, truncated, info = env.step(rng.uniform(-1, 1, 20).astype(np.float32))
+        frames += [obs["observation"].copy(), np.array([reward, info["rotation_error"]])]
+    return np.concatenate(frames)
+
+
+@pytest.mark.parametrize(
+    ("env_id", "collision"),
+    [("DexRotate-cube-v0", "coacd"), ("DexRotate-bleach_cleanser-v0", "coacd"), ("DexRotate-knife-v0", "convex_hull")],
+)
+def test_check_env(env_id, collision):
+    env = gym.make(env_id, collision=collision)
+    check_env(env.unwrapped, skip_render_check=True)
+    env.close()
+
+
+def test_spaces_and_observation_layout():
+    env = gym.make("DexRotate-bleach_cleanser-v0")
+    u = env.unwrapped
+    assert env.action_space == gym.spaces.Box(-1, 1, (20,), np.float32)
+    assert env.observation_space["observation"].shape == (61,)
+    assert env.observation_space["achieved_goal"].shape == (4,)
+    assert env.observation_space["desired_goal"].shape == (4,)
+    obs, info = env.reset(seed=3)
+    assert set(info) == {"is_success", "rotation_error", "dropped", "object"}
+    assert info["object"] == "bleach_cleanser" and u.object_name == "bleach_cleanser"
+    o = obs["observation"]
+    d, m = u.data, u.model
+    joint_q = [d.qpos[m.joint(j).qposadr[0]] for j in hand.JOINTS]
+    joint_v = [d.qvel[m.joint(j).dofadr[0]] for j in hand.JOINTS]
+    np.testing.assert_array_equal(o[:24], joint_q)
+    np.testing.assert_array_equal(o[24:48], joint_v)
+    body = m.body("object").id
+    np.testing.assert_allclose(o[48:51], d.xipos[body], atol=1e-12)  # centre of mass
+    np.testing.assert_array_equal(o[51:55], d.xquat[body])
+    np.testing.assert_array_equal(obs["achieved_goal"], o[51:55])
+    np.testing.assert_allclose(np.linalg.norm(obs["desired_goal"]), 1.0)
+    goal = obs["desired_goal"]
+    assert goal[1] == 0.0 and goal[2] == 0.0  # a yaw about z
+    vel = np.zeros(6)
+    mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, body, vel, 0)  # world-aligned at the COM
+    np.testing.assert_allclose(o[55:58], vel[3:], atol=1e-9)
+    assert not info["dropped"]
+    assert all(np.isfinite(v).all() for v in obs.values())
+
+
+def test_action_maps_to_ctrlrange():
+    env = DexRotateEnv("cube", collision="convex_hull")
+    env.reset(seed=0)
+    lo, hi = env.model.actuator_ctrlrange.T
+    env.step(np.zeros(20))
+    np.testing.assert_allclose(env.data.ctrl, (lo + hi) / 2)
+    env.step(np.ones(20))
+    np.testing.assert_allclose(env.data.ctrl, hi)
+    env.step(-np.ones(20) * 5)  # clipped to the action space
+    np.testing.assert_allclose(env.data.ctrl, lo)
+    with pytest.raises(ValueError, match="shape"):
+        env.step(np.zeros(19))
+
+
+def test_timing_and_truncation():
+    env = gym.make("DexRotate-cube-v0", collision="convex_hull")
+    u = env.unwrapped
+    assert u.model.opt.timestep == 0.002 and u.config.n_substeps == 20
+    env.reset(seed=0)
+    t0 = u.data.time
+    for step in range(100):
+        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        assert not terminated
+        assert truncated == (step == 99)
+    assert u.data.time - t0 == pytest.approx(100 * 20 * 0.002)
+
+
+def test_seeded_determinism_bit_for_bit():
+    a = _rollout(DexRotateEnv("cube", collision="coacd"), seed=7)
+    b = _rollout(DexRotateEnv("cube", collision="coacd"), seed=7)
+    c = _rollout(DexRotateEnv("cube", collision="coacd"), seed=8)
+    assert a.tobytes() == b.tobytes()
+    assert a.tobytes() != c.tobytes()
+    env = DexRotateEnv("cube", collision="coacd")
+    assert _rollout(env, seed=7).tobytes() == _rollout(env, seed=7).tobytes()  # reset fully re-seeds
+
+
+def test_reset_distribution():
+    env = DexRotateEnv("cube", collision="convex_hull")
+    goals, starts = [], []
+    for seed in range(12):
+        obs, info = env.reset(seed=seed)
+        assert not info["dropped"]
+        goals.append(obs["desired_goal"])
+        starts.append(obs["achieved_goal"])
+    yaws = [2 * np.arctan2(g[3], g[0]) for g in goals]
+    assert np.ptp(yaws) > 2.0  # spread over the circle
+    assert len({round(float(y), 6) for y in yaws}) == 12
+
+
+@pytest.mark.parametrize("clone", [copy.deepcopy, lambda e: pickle.loads(pickle.dumps(e))])
+def test_pickle_and_deepcopy_continue_identically(clone):
+    env = DexRotateEnv("bleach_cleanser", collision="convex_hull")
+    env.reset(seed=5)
+    for _ in range(3):
+        env.step(env.action_space.sample())
+    twin = clone(env)
+    actions = np.random.default_rng(0).uniform(-1, 1, (5, 20))
+    for a in actions:
+        o1, r1, *_ = env.step(a)
+        o2, r2, *_ = twin.step(a)
+        assert o1["observation"].tobytes() == o2["observation"].tobytes() and r1 == r2
+    assert env.reset(seed=None)[0]["desired_goal"].tobytes() == twin.reset(seed=None)[0]["desired_goal"].tobytes()
+
+
+def _independent_angle(q1, q2):
+    r1 = Rotation.from_quat(q1[..., [1, 2, 3, 0]])
+    r2 = Rotation.from_quat(q2[..., [1, 2, 3, 0]])
+    return (r1.inv() * r2).magnitude()
+
+
+def test_compute_reward_batched_matches_independent_angle():
+    env = DexRotateEnv("cube", collision="convex_hull")
+    dense = DexRotateEnv("cube", collision="convex_hull", reward_type="dense")
+    rng = np.random.default_rng(0)
+    q1 = Rotation.random(256, random_state=1).as_quat()[:, [3, 0, 1, 2]]
+    small = Rotation.from_rotvec(rng.normal(size=(256, 3)) * 0.06)
+    q2 = (Rotation.from_quat(q1[:, [1, 2, 3, 0]]) * small).as_quat()[:, [3, 0, 1, 2]]
+    q2[::2] *= -1  # q and -q are the same orientation
+    expected = _independent_angle(q1, q2)
+    assert 0 < (expected < 0.1).mean() < 1  # both outcomes present
+    reward = env.compute_reward(q1, q2, None)
+    assert reward.shape == (256,)
+    np.testing.assert_array_equal(reward, (expected < 0.1).astype(np.float64))
+    np.testing.assert_allclose(dense.compute_reward(q1, q2, None), -expected, atol=1e-6)
+    np.testing.assert_allclose(dense.compute_reward(q1, -q1, None), 0.0, atol=1e-6)
+    assert env.compute_reward(q1[0], -q1[0], {}) == 1.0
+
+
+def test_step_reward_consistent_with_compute_reward():
+    for reward_type in ("sparse", "dense"):
+        env = DexRotateEnv("cube", collision="convex_hull", reward_type=reward_type)
+        env.reset(seed=1)
+        obs, reward, _, _, info = env.step(env.action_space.sample())
+        assert reward == pytest.approx(env.compute_reward(obs["achieved_goal"], obs["desired_goal"], info))
+        assert info["rotation_error"] == pytest.approx(
+            _independent_angle(obs["achieved_goal"], obs["desired_goal"]), abs=1e-6
+        )
+
+
+def test_success_when_object_at_goal():
+    env = DexRotateEnv("cube", collision="convex_hull")
+    obs, _ = env.reset(seed=2, options=None)
+    env._goal = obs["achieved_goal"].copy()
+    obs, reward, _, _, info = env.step(np.zeros(20))
+    assert info["rotation_error"] < 0.1 and info["is_success"] and reward == 1.0
+
+
+def test_config_overrides_and_errors():
+    env = gym.make("DexRotate-cube-v0", collision="convex_hull", config={"goal_yaw_range": [0.0, 0.0]})
+    obs, _ = env.reset(seed=0)
+    np.testing.assert_allclose(obs["desired_goal"], [1, 0, 0, 0])
+    with pytest.raises(TypeError, match="unknown RotateConfig field"):
+        RotateConfig.from_value({"goal_range": 1})
+    with pytest.raises(ValueError, match="reward_type"):
+        DexRotateEnv("cube", reward_type="shaped")
+    with pytest.raises(ValueError, match="collision"):
+        DexRotateEnv("cube", collision="mesh")
+    with pytest.raises(dexbench.UnknownObjectError, match="bleach_cleanser"):
+        DexRotateEnv("bleach_cleanr")
+
+
+def test_reset_error_is_bounded_and_clear():
+    # A spawn far below the drop height can never settle: reset must give up with a clear error.
+    env = DexRotateEnv("cube", collision="convex_hull", config={"drop_height": 10.0, "max_reset_attempts": 3})
+    with pytest.raises(dexbench.ResetError, match="3 attempts"):
+        env.reset(seed=0)
+
+
+@pytest.mark.parametrize("name", ["power_drill", "bowl", "pan"])
+def test_no_penetration_at_spawn(name):
+    env = DexRotateEnv(name, collision="convex_hull")
+    m, d = env.model, env.data
+    rng = np.random.default_rng(0)
+    for yaw in np.linspace(-np.pi, np.pi, 6, endpoint=False):
+        mujoco.mj_resetData(m, d)
+        pos = np.asarray(env.object_model.spawn_pos) + rng.normal(0, 0.005, 3)
+        assert env._place_object(pos, [np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)])
+        assert env._penetration() <= 0.001
+        assert d.qpos[26] >= pos[2]  # only ever lifted
+
+
+@pytest.mark.skipif(os.environ.get("MUJOCO_GL") not in ("egl", "osmesa"), reason="needs MUJOCO_GL=egl|osmesa")
+def test_render_rgb_array_shows_goal_marker():
+    env = gym.make("DexRotate-cube-v0", collision="convex_hull", render_mode="rgb_array", width=96, height=80)
+    env.reset(seed=0)
+    try:
+        frame = env.render()
+    except mujoco.FatalError as err:  # no usable GL context on this machine
+        pytest.skip(f"offscreen GL unavailable: {err}")
+    assert frame.shape == (80, 96, 3) and frame.dtype == np.uint8
+    assert frame.std() > 5  # not a blank image
+    u = env.unwrapped
+    assert u.model.geom_rgba[u.model.geom("target:visual").id, 3] < 1.0  # translucent goal copy
+    env.close()

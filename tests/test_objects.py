@@ -1,0 +1,81 @@
+import hashlib
+import json
+
+import pytest
+from conftest import SHARED_MESHES
+
+import dexbench
+from dexbench.objects import ALL_OBJECTS, OBJECTS, SPLITS, TEST_OBJECTS, TRAIN_OBJECTS, get_object, objects_of
+from dexbench_assets import load_manifest
+
+# sha256 of the comma-joined names in the paper's (original code's) order.
+TRAIN_SHA256 = "bcfdfe9f365807471fcec658d947e3c6218a641d2a4df70cf0b274c457c03fc1"
+TEST_SHA256 = "c4394b4e3b2a6cb7de5e84b934d22f00b614e2ee13f6493bb6f164def545ca7b"
+
+
+def _digest(names):
+    return hashlib.sha256(",".join(names).encode()).hexdigest()
+
+
+def test_split_counts_and_disjointness():
+    assert len(TRAIN_OBJECTS) == 85
+    assert len(TEST_OBJECTS) == 29
+    assert len(set(TRAIN_OBJECTS)) == 85 and len(set(TEST_OBJECTS)) == 29
+    assert not set(TRAIN_OBJECTS) & set(TEST_OBJECTS)
+    assert set(TRAIN_OBJECTS) | set(TEST_OBJECTS) == set(ALL_OBJECTS) == set(OBJECTS)
+    assert len(ALL_OBJECTS) == 114 and list(ALL_OBJECTS) == sorted(ALL_OBJECTS)
+    assert SPLITS["train"] is TRAIN_OBJECTS and SPLITS["test"] is TEST_OBJECTS
+
+
+def test_split_exact_names():
+    assert _digest(TRAIN_OBJECTS) == TRAIN_SHA256
+    assert _digest(TEST_OBJECTS) == TEST_SHA256
+    for name in ("bleach_cleanser", "stanford_bunny", "rubiks_cube", "mustard_bottle"):
+        assert get_object(name).split == "test"
+    for name in ("cube", "knife", "e_toy_airplane", "banana", "headphones"):
+        assert get_object(name).split == "train"
+
+
+@pytest.mark.skipif(not (SHARED_MESHES.parent / "manifest.json").is_file(), reason="shared manifest absent")
+def test_split_matches_shared_manifest():
+    shared = json.loads((SHARED_MESHES.parent / "manifest.json").read_text())
+    assert list(TRAIN_OBJECTS) == shared["train_order"]
+    assert list(TEST_OBJECTS) == shared["test_order"]
+    ours = {o["name"]: o for o in load_manifest()["objects"]}
+    for entry in shared["objects"]:
+        spec = get_object(entry["name"])
+        assert spec.split == entry["split"]
+        assert spec.dataset == entry["dataset"] and spec.mesh == entry["mesh"]
+        assert list(spec.mesh_scale) == entry["mesh_scale"] and list(spec.geom_euler) == entry["geom_euler"]
+        assert spec.git_sha1 == entry["upstream_git_blob_sha1"] == ours[entry["name"]]["upstream_git_blob_sha1"]
+        assert spec.density == 567.0
+
+
+def test_object_facts():
+    assert get_object("flute").mesh_scale == (1.0, 1.0, 3.5)
+    assert get_object("bleach_cleanser").geom_euler == (0.0, -1.57, 0.0)
+    assert sum(1 for o in OBJECTS.values() if o.mesh_scale != (1.0, 1.0, 1.0)) == 6
+    assert sum(1 for o in OBJECTS.values() if o.geom_euler != (0.0, 0.0, 0.0)) == 12
+    assert {o.dataset for o in OBJECTS.values()} == {"ycb", "contactdb"}
+    req = get_object("cube").mesh_request()
+    assert req.relpath == "contactdb_objects/cube.stl" and not req.apply_fit_rule
+
+
+def test_unknown_object_lists_close_names():
+    with pytest.raises(dexbench.UnknownObjectError, match="bleach_cleanser"):
+        get_object("bleach_cleaner")
+    with pytest.raises(KeyError, match="did you mean"):
+        objects_of(["cube", "mugg"])
+    assert objects_of("train") == TRAIN_OBJECTS
+    assert objects_of(["cube"]) == ("cube",)
+
+
+def test_every_id_registered():
+    import gymnasium as gym
+
+    ids = [f"DexRotate-{name}-v0" for name in ALL_OBJECTS]
+    for env_id in ids:
+        spec = gym.spec(env_id)
+        assert spec.max_episode_steps == 100
+        assert spec.kwargs == {"object_name": env_id[len("DexRotate-"):-len("-v0")]}
+        json.dumps(spec.kwargs)
