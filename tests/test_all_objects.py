@@ -1,0 +1,44 @@
+"""Every one of the 114 objects builds, resets, rests on the hand and steps without warnings.
+
+Uses ``collision="convex_hull"`` (seconds per object) so CI covers all 114; CoACD geometry is covered for
+a few objects in ``test_env.py`` and by ``dexbench assets prepare --split all``.
+"""
+
+import mujoco
+import numpy as np
+import pytest
+
+from dexbench.envs.rotate import DexRotateEnv
+from dexbench.objects import ALL_OBJECTS
+
+pytestmark = pytest.mark.needs_meshes
+
+
+def _touches_hand(env) -> bool:
+    m, d = env.model, env.data
+    obj = set(env._obj_geoms.tolist())
+    for g1, g2 in d.contact.geom[: d.ncon]:
+        if (g1 in obj) != (g2 in obj):
+            other = g2 if g1 in obj else g1
+            if m.geom(other).name.startswith("robot0:"):
+                return True
+    return False
+
+
+@pytest.mark.parametrize("name", ALL_OBJECTS)
+def test_object_builds_resets_and_steps(name):
+    env = DexRotateEnv(name, collision="convex_hull")
+    obs, info = env.reset(seed=0)
+    assert not info["dropped"], f"{name} fell off the hand while settling"
+    assert _touches_hand(env), f"{name} is not resting on the hand after settling"
+    assert env.data.xipos[env._obj_body, 2] > 0.12
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        obs, reward, terminated, truncated, info = env.step(rng.uniform(-1, 1, 20))
+        assert all(np.isfinite(v).all() for v in obs.values())
+        assert reward in (0.0, 1.0) and not terminated
+    warnings = {mujoco.mjtWarning(i).name: w.number for i, w in enumerate(env.data.warning) if w.number}
+    assert not warnings, f"{name}: MuJoCo warnings {warnings}"
+    meta = env.object_model.asset_metadata
+    assert meta["hull_count"] == 1
+    assert env.model.nmeshvert > 0
