@@ -1,0 +1,82 @@
+import json
+import os
+import subprocess
+import sys
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import trimesh
+
+import dexbench
+from dexbench.cli import build_parser, main
+
+pytestmark = pytest.mark.needs_meshes
+
+
+@pytest.fixture
+def home(tmp_path, monkeypatch):
+    monkeypatch.setenv("DEXBENCH_HOME", str(tmp_path / "home"))
+    return tmp_path / "home"
+
+
+def test_parser_accepts_lists():
+    args = build_parser().parse_args(["assets", "prepare", "--objects", "cube", "mug", "--jobs", "2"])
+    assert args.objects == ["cube", "mug"] and args.jobs == 2
+
+
+def test_prepare_list_verify(home, capsys):
+    assert main(["assets", "list", "--objects", "cube", "mug", "--collision", "convex_hull", "--json"]) == 0
+    listed = json.loads(capsys.readouterr().out)
+    assert listed["objects"] == {"cube": "missing", "mug": "missing"}
+    assert main(["assets", "prepare", "--objects", "cube", "mug", "--collision", "convex_hull",
+                 "--jobs", "2", "--quiet"]) == 0  # fmt: skip
+    assert "prepared 2 object(s)" in capsys.readouterr().err
+    main(["assets", "list", "--objects", "cube", "mug", "--collision", "convex_hull", "--json"])
+    assert json.loads(capsys.readouterr().out)["objects"] == {"cube": "ready", "mug": "ready"}
+    assert main(["assets", "verify"]) == 0
+    # Damage one file: verify reports it and exits non-zero.
+    entry = next(p for p in home.iterdir() if p.name.startswith("mug-"))
+    (entry / "visual.stl").write_bytes(b"broken")
+    assert main(["assets", "verify"]) == 1
+    assert "mug" in capsys.readouterr().out
+
+
+def test_unknown_object_is_a_clear_error(home, capsys):
+    assert main(["assets", "prepare", "--objects", "bleach_clenser"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown object 'bleach_clenser'" in err and "bleach_cleanser" in err
+
+
+def test_assets_add_registers_custom_object(home, tmp_path):
+    mesh = trimesh.creation.capsule(height=0.3, radius=0.1)  # too big: the fit rule scales it down
+    path = tmp_path / "capsule.stl"
+    mesh.export(path)
+    assert main(["assets", "add", "my_capsule", str(path), "--collision", "convex_hull"]) == 0
+    assert "DexRotate-my_capsule-v0" in gym.registry
+    env = gym.make("DexRotate-my_capsule-v0", collision="convex_hull")
+    obs, info = env.reset(seed=0)
+    ext = np.asarray(env.unwrapped.object_model.asset_metadata["extents"])
+    assert max(ext) <= 0.130 + 1e-6 and min(ext) <= 0.065 + 1e-6
+    assert np.isfinite(env.step(env.action_space.sample())[0]["observation"]).all()
+    # Persisted: a fresh process sees the id after `import dexbench`.
+    code = ("import gymnasium as gym, dexbench; e = gym.make('DexRotate-my_capsule-v0', collision='convex_hull');"
+            "print(e.reset(seed=0)[1]['object'])")  # fmt: skip
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=os.environ.copy())
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip().endswith("my_capsule")
+
+
+def test_register_object_rejects_bad_input(tmp_path, home):
+    with pytest.raises(ValueError, match="benchmark objects"):
+        dexbench.register_object("cube", tmp_path / "x.stl")
+    with pytest.raises(ValueError, match="must match"):
+        dexbench.register_object("My Mesh", tmp_path / "x.stl")
+    with pytest.raises(FileNotFoundError, match="not found"):
+        dexbench.register_object("nothing_here", tmp_path / "missing.stl")
+    from dexbench_assets import InvalidMeshError
+
+    empty = tmp_path / "empty.stl"
+    empty.write_bytes(b"")
+    with pytest.raises(InvalidMeshError):
+        dexbench.register_object("empty_mesh", empty, collision="convex_hull")
