@@ -2,6 +2,7 @@
 
 from dexbench.custom import register_object, register_persisted
 from dexbench.envs.config import RotateConfig
+from dexbench.envs.multi import DexRotateMultiEnv
 from dexbench.envs.rotate import DexRotateEnv, ResetError
 from dexbench.objects import (
     ALL_OBJECTS,
@@ -14,6 +15,8 @@ from dexbench.objects import (
     get_object,
 )
 from dexbench.registration import ENV_VERSION, env_id, register_all
+from dexbench.vector import assign_objects, make_sb3_vec_env, make_vec
+from dexbench.wrappers import PointCloudObservation
 
 __version__ = "0.1.0"
 
@@ -25,12 +28,17 @@ __all__ = [
     "TEST_OBJECTS",
     "TRAIN_OBJECTS",
     "DexRotateEnv",
+    "DexRotateMultiEnv",
+    "PointCloudObservation",
     "ObjectSpec",
     "ResetError",
     "RotateConfig",
     "UnknownObjectError",
+    "assign_objects",
     "env_id",
     "get_object",
+    "make_sb3_vec_env",
+    "make_vec",
     "register_all",
     "register_object",
 ]

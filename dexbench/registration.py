@@ -9,6 +9,9 @@ from dexbench.objects import ALL_OBJECTS
 ENV_VERSION = 0
 MAX_EPISODE_STEPS = 100
 ENTRY_POINT = "dexbench.envs.rotate:DexRotateEnv"
+MULTI_ENTRY_POINT = "dexbench.envs.multi:DexRotateMultiEnv"
+#: Multi-object ids and the split each one covers.
+MULTI_ENVS = {"Train": "train", "Test": "test", "All": "all"}
 
 
 def env_id(object_name: str, version: int = ENV_VERSION) -> str:
@@ -30,5 +33,13 @@ def register_rotate_env(object_name: str) -> str:
 
 
 def register_all() -> list[str]:
-    """Register the ids of all 114 benchmark objects."""
-    return [register_rotate_env(name) for name in ALL_OBJECTS]
+    """Register the ids of all 114 benchmark objects and the multi-object ids over the splits."""
+    ids = [register_rotate_env(name) for name in ALL_OBJECTS]
+    for label, split in MULTI_ENVS.items():
+        env = env_id(label)
+        if env not in gym.registry:
+            gym.register(
+                id=env, entry_point=MULTI_ENTRY_POINT, max_episode_steps=MAX_EPISODE_STEPS, kwargs={"objects": split}
+            )
+        ids.append(env)
+    return ids

@@ -82,6 +82,7 @@ class DexRotateEnv(gym.Env):
         self.render_mode = render_mode
         self.width, self.height = int(width), int(height)
         self._renderer: mujoco.Renderer | None = None
+        self._datas: dict[str, mujoco.MjData] = {}
 
         inf = np.inf
         self.observation_space = spaces.Dict(
@@ -96,10 +97,12 @@ class DexRotateEnv(gym.Env):
 
     # ----------------------------------------------------------------------------------------------- model
     def _load(self, object_name: str) -> None:
-        """Switch to the compiled scene of ``object_name`` (new ``MjData``; the model is shared)."""
+        """Switch to the compiled scene of ``object_name``; models are shared per process, data kept per env."""
         self._object: ObjectModel = object_model(object_name, self.collision, self.config.spawn_clearance)
         self.model = self._object.model
-        self.data = mujoco.MjData(self.model)
+        if object_name not in self._datas:
+            self._datas[object_name] = mujoco.MjData(self.model)
+        self.data = self._datas[object_name]
         m = self.model
         self._hand_q, self._hand_v, self._obj_q, self._obj_v = hand_joint_slices(m)
         self._act_ids = np.array([m.actuator(a).id for a in hand.ACTUATORS])
@@ -271,7 +274,15 @@ class DexRotateEnv(gym.Env):
             "sim_state": state,
             "goal": self._goal.copy(),
             "np_random": self.np_random.bit_generator.state if self._np_random is not None else None,
+            "extra": self._extra_state(),
         }
+
+    def _extra_state(self) -> dict[str, Any]:
+        """Subclass state to carry through pickling."""
+        return {}
+
+    def _set_extra_state(self, extra: dict[str, Any]) -> None:
+        """Restore what :meth:`_extra_state` returned."""
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__init__(**state["init_kwargs"])
@@ -284,4 +295,5 @@ class DexRotateEnv(gym.Env):
         if state["np_random"] is not None:
             self._np_random = np.random.Generator(np.random.PCG64())
             self._np_random.bit_generator.state = state["np_random"]
+        self._set_extra_state(state.get("extra", {}))
 

@@ -1,0 +1,84 @@
+"""``DexRotate-{Train,Test,All}-v0``: one env over many objects, switching object at ``reset``."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any, Literal
+
+import numpy as np
+
+from dexbench.envs.config import CollisionMode, RewardType, RotateConfig
+from dexbench.envs.rotate import DexRotateEnv
+from dexbench.objects import get_object, objects_of
+
+ObjectSampling = Literal["uniform", "round_robin"]
+SAMPLINGS: tuple[ObjectSampling, ...] = ("uniform", "round_robin")
+
+
+class DexRotateMultiEnv(DexRotateEnv):
+    """The rotate task over a set of objects; each ``reset`` picks the object of the next episode.
+
+    One compiled model per object is built on first use and kept (switching never recompiles); spaces are
+    the same for every object. The current object is ``env.object_name`` and ``info["object"]``.
+
+    Args:
+        objects: a split name (``"train"``, ``"test"``, ``"all"``) or a list of object names.
+        object_sampling: ``"uniform"`` (drawn with the env's seeded RNG) or ``"round_robin"`` (the list's
+            order, restarting at the first object whenever ``reset`` gets a seed).
+        collision, reward_type, config, render_mode, width, height: as :class:`DexRotateEnv`.
+
+    ``reset(options={"object": name})`` picks the object of that episode.
+    """
+
+    def __init__(
+        self,
+        objects: str | Sequence[str] = "train",
+        object_sampling: ObjectSampling = "uniform",
+        collision: CollisionMode = "coacd",
+        reward_type: RewardType = "sparse",
+        config: RotateConfig | Mapping[str, Any] | None = None,
+        render_mode: str | None = None,
+        width: int = 256,
+        height: int = 256,
+    ) -> None:
+        if object_sampling not in SAMPLINGS:
+            raise ValueError(f"object_sampling must be one of {SAMPLINGS}, got {object_sampling!r}")
+        names = objects_of(objects if isinstance(objects, str) else list(objects))
+        if not names:
+            raise ValueError("objects must name at least one object")
+        self.objects: tuple[str, ...] = names
+        self.object_sampling = object_sampling
+        self._next_index = 0
+        super().__init__(names[0], collision, reward_type, config, render_mode, width, height)
+        self._init_kwargs = dict(
+            objects=objects if isinstance(objects, str) else list(objects), object_sampling=object_sampling,
+            collision=collision, reward_type=reward_type, config=config, render_mode=render_mode,
+            width=width, height=height,
+        )  # fmt: skip
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """Pick the episode's object (see the class doc), then reset as :class:`DexRotateEnv` does."""
+        if seed is not None:
+            self._next_index = 0
+            super(DexRotateEnv, self).reset(seed=seed)  # seed the RNG before drawing the object
+        name = (options or {}).get("object")
+        if name is not None:
+            name = get_object(name).name
+            if name not in self.objects:
+                raise ValueError(f"object {name!r} is not one of this env's {len(self.objects)} objects")
+        elif self.object_sampling == "uniform":
+            name = self.objects[int(self.np_random.integers(len(self.objects)))]
+        else:
+            name = self.objects[self._next_index % len(self.objects)]
+            self._next_index += 1
+        if name != self.object_name:
+            self._load(name)
+        return super().reset(seed=None, options=options)
+
+    def _extra_state(self) -> dict[str, Any]:
+        return {"next_index": self._next_index}
+
+    def _set_extra_state(self, extra: dict[str, Any]) -> None:
+        self._next_index = int(extra.get("next_index", 0))

@@ -1,0 +1,146 @@
+import gymnasium as gym
+import mujoco
+import numpy as np
+import pytest
+import trimesh
+
+from dexbench import DexRotateEnv, DexRotateMultiEnv, PointCloudObservation
+
+pytestmark = pytest.mark.needs_meshes
+
+
+def _quat_mat(q):
+    m = np.empty(9)
+    mujoco.mju_quat2Mat(m, np.asarray(q, dtype=np.float64))
+    return m.reshape(3, 3)
+
+
+def _kinematics(env):
+    """A copy of the env's data with positions recomputed from qpos (after mj_step they lag a substep)."""
+    d = mujoco.MjData(env.model)
+    mujoco.mj_copyData(d, env.model, env.data)
+    mujoco.mj_kinematics(env.model, d)
+    return d
+
+
+def _world_visual_mesh(env):
+    """The object's visual mesh where MuJoCo puts it (independent of the wrapper's own transforms)."""
+    m, d = env.model, _kinematics(env)
+    g = m.geom("object:visual").id
+    mesh_id = m.geom_dataid[g]
+    v0, nv = m.mesh_vertadr[mesh_id], m.mesh_vertnum[mesh_id]
+    f0, nf = m.mesh_faceadr[mesh_id], m.mesh_facenum[mesh_id]
+    verts = m.mesh_vert[v0 : v0 + nv] @ d.geom_xmat[g].reshape(3, 3).T + d.geom_xpos[g]
+    return trimesh.Trimesh(verts, m.mesh_face[f0 : f0 + nf], process=False)
+
+
+def _world_points(wrapper, cloud):
+    """Undo normalisation and add the object's position: world coordinates of the current cloud."""
+    base = wrapper.unwrapped
+    pool = wrapper.pool()
+    d = _kinematics(base)
+    rot = _quat_mat(d.xquat[base._obj_body])
+    return cloud[:, :3] * pool.scale + rot @ pool.center + d.xipos[base._obj_body]
+
+
+def test_spaces_dtypes_and_space_not_mutated():
+    env = gym.make("DexRotate-cube-v0", collision="convex_hull")
+    before = env.observation_space
+    wrapped = PointCloudObservation(env)
+    assert env.observation_space is before and "point_cloud" not in before.spaces
+    space = wrapped.observation_space
+    assert space["point_cloud"].shape == (128, 6) and space["point_cloud"].dtype == np.float32
+    assert space["goal_point_cloud"].shape == (128, 6)
+    obs, _ = wrapped.reset(seed=0)
+    assert space.contains(obs)
+    small = PointCloudObservation(gym.make("DexRotate-cube-v0", collision="convex_hull"), 16, normals=False,
+                                  goal_cloud=False)  # fmt: skip
+    obs, _ = small.reset(seed=0)
+    assert obs["point_cloud"].shape == (16, 3) and "goal_point_cloud" not in obs
+    with pytest.raises(ValueError, match="sampling"):
+        PointCloudObservation(env, sampling="poisson")
+    with pytest.raises(ValueError, match="twice"):
+        PointCloudObservation(wrapped)
+    assert wrapped.spec.additional_wrappers[-1].kwargs["num_points"] == 128  # serialisable spec
+
+
+@pytest.mark.parametrize(("name", "sampling"), [("bleach_cleanser", "surface"), ("knife", "surface"),
+                                                ("mug", "vertices")])  # fmt: skip
+def test_points_lie_on_the_posed_mesh_with_consistent_normals(name, sampling):
+    env = PointCloudObservation(DexRotateEnv(name, collision="convex_hull"), sampling=sampling)
+    obs, _ = env.reset(seed=1)
+    for _ in range(3):
+        obs, *_ = env.step(env.action_space.sample())
+    cloud = obs["point_cloud"].astype(np.float64)
+    assert np.abs(cloud[:, :3]).max() <= 1.0 + 1e-5  # normalised into the unit sphere
+    np.testing.assert_allclose(np.linalg.norm(cloud[:, 3:], axis=1), 1.0, atol=1e-5)
+    mesh = _world_visual_mesh(env.unwrapped)
+    points = _world_points(env, cloud)
+    closest, dist, tri = trimesh.proximity.closest_point(mesh, points)
+    assert dist.max() < 2e-5, f"max distance to the surface {dist.max():.2e} m"
+    if sampling == "surface":
+        agreement = np.sum(cloud[:, 3:] * mesh.face_normals[tri], axis=1)
+        assert np.median(agreement) > 0.99
+
+
+def test_goal_cloud_is_current_cloud_rotated_by_relative_rotation():
+    env = PointCloudObservation(DexRotateEnv("power_drill", collision="convex_hull"))
+    obs, _ = env.reset(seed=2)
+    obs, *_ = env.step(env.action_space.sample())
+    rel = _quat_mat(obs["desired_goal"]) @ _quat_mat(obs["achieved_goal"]).T
+    cur, goal = obs["point_cloud"].astype(np.float64), obs["goal_point_cloud"].astype(np.float64)
+    np.testing.assert_allclose(cur[:, :3] @ rel.T, goal[:, :3], atol=1e-5)
+    np.testing.assert_allclose(cur[:, 3:] @ rel.T, goal[:, 3:], atol=1e-5)
+
+
+def test_seeded_draws_and_resampling_every_step():
+    def clouds(seed):
+        env = PointCloudObservation(DexRotateEnv("cube", collision="convex_hull"))
+        obs, _ = env.reset(seed=seed)
+        out = [obs["point_cloud"]]
+        for _ in range(3):
+            out.append(env.step(np.zeros(20))[0]["point_cloud"])
+        return np.stack(out)
+
+    a, b, c = clouds(0), clouds(0), clouds(1)
+    assert a.tobytes() == b.tobytes() and a.tobytes() != c.tobytes()
+    assert not np.array_equal(a[1], a[2])  # re-sampled each step
+    # The wrapper leaves the env's own trajectory untouched.
+    plain = DexRotateEnv("cube", collision="convex_hull")
+    wrapped = PointCloudObservation(DexRotateEnv("cube", collision="convex_hull"))
+    assert plain.reset(seed=4)[0]["observation"].tobytes() == wrapped.reset(seed=4)[0]["observation"].tobytes()
+
+
+def test_multi_object_env_switches_pool():
+    env = PointCloudObservation(DexRotateMultiEnv(["cube", "knife"], collision="convex_hull",
+                                                  object_sampling="round_robin"))  # fmt: skip
+    for i in range(2):
+        obs, info = env.reset(seed=0 if i == 0 else None)
+        mesh = _world_visual_mesh(env.unwrapped)
+        dist = trimesh.proximity.closest_point(mesh, _world_points(env, obs["point_cloud"].astype(float)))[1]
+        assert dist.max() < 2e-5, info["object"]
+    assert set(env._pools) == {"cube", "knife"}
+
+
+def test_her_replay_buffer_round_trip():
+    from stable_baselines3.common.vec_env import DummyVecEnv
+    from stable_baselines3.her import HerReplayBuffer
+
+    def make():
+        return PointCloudObservation(gym.make("DexRotate-cube-v0", collision="convex_hull", max_episode_steps=6), 32)
+
+    vec = DummyVecEnv([make])
+    buf = HerReplayBuffer(500, vec.observation_space, vec.action_space, env=vec, n_sampled_goal=4,
+                          goal_selection_strategy="future")  # fmt: skip
+    obs = vec.reset()
+    for _ in range(12):  # two whole episodes
+        action = np.random.uniform(-1, 1, (1, 20)).astype(np.float32)
+        next_obs, reward, done, infos = vec.step(action)
+        buf.add(obs, next_obs, action, reward, done, infos)
+        obs = next_obs
+    batch = buf.sample(8)
+    assert batch.observations["point_cloud"].shape == (8, 32, 6)
+    assert batch.next_observations["goal_point_cloud"].shape == (8, 32, 6)
+    expected = vec.env_method("compute_reward", batch.next_observations["achieved_goal"].numpy(),
+                              batch.observations["desired_goal"].numpy(), None)[0]  # fmt: skip
+    np.testing.assert_allclose(batch.rewards.numpy().ravel(), expected)
