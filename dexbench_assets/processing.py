@@ -106,7 +106,8 @@ def repair_mesh(mesh: trimesh.Trimesh, label: str) -> tuple[trimesh.Trimesh, dic
 
 def _hull_volume(points: np.ndarray) -> float:
     try:
-        return float(trimesh.convex.convex_hull(np.asarray(points, dtype=np.float64)).volume)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return float(trimesh.convex.convex_hull(np.asarray(points, dtype=np.float64)).volume)
     except Exception:  # qhull fails on flat / collinear input
         return 0.0
 
