@@ -36,7 +36,7 @@ def main() -> None:
             f"| {sum(md['vertex_counts'])} | {md['visual_faces']} |"
         )
     total = sum(a.metadata["timings"]["total_s"] for a in assets)
-    print(f"{len(assets)} objects: wall {wall:.0f} s with {args.jobs} jobs; sum of per-object build times {total:.0f} s")
+    print(f"{len(assets)} objects: wall {wall:.0f} s with {args.jobs} jobs; sum of build times {total:.0f} s")
 
 
 if __name__ == "__main__":

@@ -343,9 +343,7 @@ def _publish(tmp: pathlib.Path, final: pathlib.Path, name: str, key: str) -> Pre
     return _load_entry(final, name, key)
 
 
-def prepare(
-    request: MeshRequest, params: PipelineParams = DEFAULT_PARAMS, *, progress: bool = True
-) -> PreparedAsset:
+def prepare(request: MeshRequest, params: PipelineParams = DEFAULT_PARAMS, *, progress: bool = True) -> PreparedAsset:
     """Return the valid cached asset for ``request``, building and publishing it first if needed.
 
     A corrupt entry is removed and rebuilt with a :class:`CacheWarning`.
@@ -406,9 +404,7 @@ def cached_asset(request: MeshRequest, params: PipelineParams = DEFAULT_PARAMS) 
     return asset
 
 
-def cache_status(
-    requests: Sequence[MeshRequest], params: PipelineParams = DEFAULT_PARAMS
-) -> list[tuple[str, str]]:
+def cache_status(requests: Sequence[MeshRequest], params: PipelineParams = DEFAULT_PARAMS) -> list[tuple[str, str]]:
     """``(name, "ready" | "missing" | "corrupt")`` for each request, in order; never builds or removes.
 
     An entry built from an unverified file that is no longer allowed counts as ``"missing"``.

@@ -86,8 +86,7 @@ def repair_mesh(mesh: trimesh.Trimesh, label: str) -> tuple[trimesh.Trimesh, dic
     hull_volume = _hull_volume(mesh.vertices)
     if hull_volume < MIN_VOLUME_M3:
         raise InvalidMeshError(
-            f"mesh file {label} has zero volume (flat or degenerate; "
-            f"convex hull volume {hull_volume:.3g} m^3)"
+            f"mesh file {label} has zero volume (flat or degenerate; convex hull volume {hull_volume:.3g} m^3)"
         )
     trimesh.repair.fix_normals(mesh, multibody=True)
     inverted = False

@@ -93,8 +93,7 @@ def _fetch_url(url: str, name: str) -> bytes:
         except urllib.error.HTTPError as exc:
             if exc.code == 404 or 400 <= exc.code < 500:
                 raise MissingSourceError(
-                    f"could not fetch the mesh of object {name!r}: HTTP {exc.code} {exc.reason} for {url}. "
-                    + _FIX
+                    f"could not fetch the mesh of object {name!r}: HTTP {exc.code} {exc.reason} for {url}. " + _FIX
                 ) from exc
             last = exc
         except (urllib.error.URLError, TimeoutError, ConnectionError, OSError) as exc:
@@ -102,8 +101,7 @@ def _fetch_url(url: str, name: str) -> bytes:
         time.sleep(0.5 * (attempt + 1))
     reason = getattr(last, "reason", last)
     raise MissingSourceError(
-        f"could not fetch the mesh of object {name!r} from {url} after {HTTP_ATTEMPTS} attempts: {reason}. "
-        + _FIX
+        f"could not fetch the mesh of object {name!r} from {url} after {HTTP_ATTEMPTS} attempts: {reason}. " + _FIX
     ) from last
 
 

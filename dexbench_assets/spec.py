@@ -16,9 +16,7 @@ from .errors import AssetError
 
 UPSTREAM_REPO = "huangwl18/geometry-dex"
 UPSTREAM_COMMIT = "0c629316258ef560b360c6103d83d5cb828e3ccd"
-DEFAULT_BASE_URL = (
-    f"https://raw.githubusercontent.com/{UPSTREAM_REPO}/{UPSTREAM_COMMIT}/dex_envs/assets/stls/hand/"
-)
+DEFAULT_BASE_URL = f"https://raw.githubusercontent.com/{UPSTREAM_REPO}/{UPSTREAM_COMMIT}/dex_envs/assets/stls/hand/"
 #: Bump whenever processing changes in a way that changes outputs; part of every cache key.
 PIPELINE_VERSION = 1
 

@@ -1,5 +1,7 @@
 """Cache entries: publication, validation, corruption recovery, concurrency, prepare_many."""
 
+# Fixtures are imported from assets_helpers, which pyflakes sees as unused / redefined:
+# ruff: noqa: F401, F811
 from __future__ import annotations
 
 import json
@@ -8,7 +10,7 @@ import os
 from pathlib import Path
 
 import pytest
-from assets_helpers import SHARED_MESHES, asset_env, needs_meshes  # noqa: F401
+from assets_helpers import SHARED_MESHES, asset_env, needs_meshes
 
 import dexbench_assets as da
 
@@ -16,7 +18,7 @@ pytestmark = needs_meshes
 HULL = da.PipelineParams(collision="convex_hull")
 
 
-def test_prepare_publishes_valid_entry(asset_env: Path, capsys: pytest.CaptureFixture[str]) -> None:  # noqa: F811
+def test_prepare_publishes_valid_entry(asset_env: Path, capsys: pytest.CaptureFixture[str]) -> None:
     req = da.request_for_object("cube")
     asset = da.prepare(req)
     err = capsys.readouterr().err
@@ -49,7 +51,7 @@ def test_prepare_publishes_valid_entry(asset_env: Path, capsys: pytest.CaptureFi
     assert da.entry_key(req, HULL) != da.entry_key(req)
 
 
-def test_truncated_hull_is_detected_and_rebuilt(asset_env: Path) -> None:  # noqa: F811
+def test_truncated_hull_is_detected_and_rebuilt(asset_env: Path) -> None:
     req = da.request_for_object("cube")
     asset = da.prepare(req, HULL, progress=False)
     hull = asset.collision_meshes[0]
@@ -64,7 +66,7 @@ def test_truncated_hull_is_detected_and_rebuilt(asset_env: Path) -> None:  # noq
     assert da.cache_status([req], HULL) == [("cube", "ready")]
 
 
-def test_corrupt_metadata_is_rebuilt(asset_env: Path) -> None:  # noqa: F811
+def test_corrupt_metadata_is_rebuilt(asset_env: Path) -> None:
     req = da.request_for_object("pyramid")
     asset = da.prepare(req, HULL, progress=False)
     meta = asset.directory / "metadata.json"
@@ -80,7 +82,7 @@ def test_corrupt_metadata_is_rebuilt(asset_env: Path) -> None:  # noqa: F811
     assert da.cache_status([req], HULL) == [("pyramid", "corrupt")]
 
 
-def test_verify_cache_reports_and_removes(asset_env: Path) -> None:  # noqa: F811
+def test_verify_cache_reports_and_removes(asset_env: Path) -> None:
     req = da.request_for_object("cube")
     asset = da.prepare(req, HULL, progress=False)
     asset.collision_meshes[0].unlink()
@@ -95,7 +97,7 @@ def test_verify_cache_reports_and_removes(asset_env: Path) -> None:  # noqa: F81
     assert da.verify_cache() == []
 
 
-def test_leftover_temp_dir_is_never_used(asset_env: Path) -> None:  # noqa: F811
+def test_leftover_temp_dir_is_never_used(asset_env: Path) -> None:
     req = da.request_for_object("cube")
     key = da.entry_key(req, HULL)
     asset_env.mkdir(parents=True, exist_ok=True)
@@ -117,7 +119,7 @@ def _prepare_in_child(home: str, source: str, barrier: object, queue: object) ->
     queue.put(str(asset.directory))  # type: ignore[attr-defined]
 
 
-def test_two_processes_prepare_same_object(asset_env: Path) -> None:  # noqa: F811
+def test_two_processes_prepare_same_object(asset_env: Path) -> None:
     ctx = mp.get_context("spawn")
     barrier, queue = ctx.Barrier(2), ctx.Queue()
     procs = [
@@ -137,7 +139,7 @@ def test_two_processes_prepare_same_object(asset_env: Path) -> None:  # noqa: F8
     assert da.cache_status([da.request_for_object("small_marker")]) == [("small_marker", "ready")]
 
 
-def test_prepare_many_in_order(asset_env: Path) -> None:  # noqa: F811
+def test_prepare_many_in_order(asset_env: Path) -> None:
     names = ["pyramid", "cube", "can"]
     reqs = [da.request_for_object(n) for n in names]
     da.prepare(reqs[1], progress=False)  # one already cached
@@ -147,7 +149,7 @@ def test_prepare_many_in_order(asset_env: Path) -> None:  # noqa: F811
     assert da.cache_status(reqs) == [(n, "ready") for n in names]
 
 
-def test_prepare_many_reports_failures_after_others(asset_env: Path, tmp_path: Path) -> None:  # noqa: F811
+def test_prepare_many_reports_failures_after_others(asset_env: Path, tmp_path: Path) -> None:
     bad = tmp_path / "bad.stl"
     bad.write_bytes(b"")
     reqs = [
@@ -163,7 +165,7 @@ def test_prepare_many_reports_failures_after_others(asset_env: Path, tmp_path: P
     assert da.cache_status([reqs[0], reqs[3]], HULL) == [("cube", "ready"), ("pyramid", "ready")]
 
 
-def test_metadata_is_json_and_complete(asset_env: Path) -> None:  # noqa: F811
+def test_metadata_is_json_and_complete(asset_env: Path) -> None:
     asset = da.prepare(da.request_for_object("knife"), HULL, progress=False)
     md = json.loads((asset.directory / "metadata.json").read_text())
     for key in (

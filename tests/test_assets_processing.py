@@ -1,5 +1,7 @@
 """Mesh processing: validation, fit rule, repair, collision geometry, MuJoCo loadability, determinism."""
 
+# Fixtures are imported from assets_helpers, which pyflakes sees as unused / redefined:
+# ruff: noqa: F401, F811
 from __future__ import annotations
 
 import hashlib
@@ -9,7 +11,7 @@ import mujoco
 import numpy as np
 import pytest
 import trimesh
-from assets_helpers import SHARED_MESHES, asset_env, needs_meshes, unique_vertex_count, write_stl  # noqa: F401
+from assets_helpers import SHARED_MESHES, asset_env, needs_meshes, unique_vertex_count, write_stl
 
 import dexbench_assets as da
 from dexbench_assets.processing import capped_hull, farthest_point_indices, fit_scale, load_mesh
@@ -21,7 +23,7 @@ def _load(path: Path) -> trimesh.Trimesh:
     return trimesh.load(path, file_type="stl", force="mesh")
 
 
-def test_fit_rule_scales_big_custom_box_down(asset_env: Path, tmp_path: Path) -> None:  # noqa: F811
+def test_fit_rule_scales_big_custom_box_down(asset_env: Path, tmp_path: Path) -> None:
     path = write_stl(trimesh.creation.box(extents=(1.0, 0.5, 0.2)), tmp_path / "big_box.stl")
     req = da.MeshRequest(name="big_box", local_path=str(path), apply_fit_rule=True)
     asset = da.prepare(req, HULL, progress=False)
@@ -39,7 +41,7 @@ def test_fit_rule_scales_big_custom_box_down(asset_env: Path, tmp_path: Path) ->
     assert max(ext2[-1] / 0.130, ext2[0] / 0.065) == pytest.approx(1.0)
 
 
-def test_fit_rule_never_scales_up(asset_env: Path, tmp_path: Path) -> None:  # noqa: F811
+def test_fit_rule_never_scales_up(asset_env: Path, tmp_path: Path) -> None:
     path = write_stl(trimesh.creation.box(extents=(0.01, 0.02, 0.03)), tmp_path / "small.stl")
     asset = da.prepare(da.MeshRequest(name="small", local_path=str(path), apply_fit_rule=True), HULL, progress=False)
     assert asset.metadata["fit_scale"] == 1.0
@@ -47,7 +49,7 @@ def test_fit_rule_never_scales_up(asset_env: Path, tmp_path: Path) -> None:  # n
 
 
 @needs_meshes
-def test_shipped_meshes_unchanged_by_fit_rule(asset_env: Path) -> None:  # noqa: F811
+def test_shipped_meshes_unchanged_by_fit_rule(asset_env: Path) -> None:
     manifest = da.load_manifest()
     for obj in manifest["objects"][::10]:
         mesh = _load(SHARED_MESHES / obj["mesh"])
@@ -75,7 +77,7 @@ def test_shipped_meshes_unchanged_by_fit_rule(asset_env: Path) -> None:  # noqa:
     ],
     ids=["empty", "garbage", "bad-ascii"],
 )
-def test_invalid_files_raise(asset_env: Path, tmp_path: Path, content: bytes, match: str) -> None:  # noqa: F811
+def test_invalid_files_raise(asset_env: Path, tmp_path: Path, content: bytes, match: str) -> None:
     path = tmp_path / "bad.stl"
     path.write_bytes(content)
     with pytest.raises(da.InvalidMeshError, match=match) as err:
@@ -84,7 +86,7 @@ def test_invalid_files_raise(asset_env: Path, tmp_path: Path, content: bytes, ma
     assert not [p for p in asset_env.iterdir() if not p.name.startswith(".")]
 
 
-def test_flat_mesh_raises(asset_env: Path, tmp_path: Path) -> None:  # noqa: F811
+def test_flat_mesh_raises(asset_env: Path, tmp_path: Path) -> None:
     flat = trimesh.Trimesh(
         vertices=[[0, 0, 0], [0.1, 0, 0], [0.1, 0.1, 0], [0, 0.1, 0], [0.05, 0.05, 0]],
         faces=[[0, 1, 4], [1, 2, 4], [2, 3, 4], [3, 0, 4]],
@@ -104,7 +106,7 @@ def test_nonfinite_vertices_raise() -> None:
         load_mesh(data, "nan.stl")
 
 
-def test_other_formats_and_scene_load(asset_env: Path, tmp_path: Path) -> None:  # noqa: F811
+def test_other_formats_and_scene_load(asset_env: Path, tmp_path: Path) -> None:
     path = tmp_path / "two.obj"
     a = trimesh.creation.box(extents=(0.04, 0.04, 0.04))
     b = trimesh.creation.box(extents=(0.02, 0.02, 0.02))
@@ -115,7 +117,7 @@ def test_other_formats_and_scene_load(asset_env: Path, tmp_path: Path) -> None: 
 
 
 @needs_meshes
-def test_inward_normals_are_fixed(asset_env: Path) -> None:  # noqa: F811
+def test_inward_normals_are_fixed(asset_env: Path) -> None:
     asset = da.prepare(da.request_for_object("d_marbles"), HULL, progress=False)
     visual = _load(asset.visual_mesh)
     assert visual.volume > 0
@@ -146,7 +148,7 @@ def _compile_with_meshes(paths: list[Path], maxhullvert: int | None = None) -> m
 
 @needs_meshes
 @pytest.mark.parametrize("collision", ["convex_hull", "coacd"])
-def test_outputs_load_in_mujoco_and_respect_cap(asset_env: Path, collision: str) -> None:  # noqa: F811
+def test_outputs_load_in_mujoco_and_respect_cap(asset_env: Path, collision: str) -> None:
     params = da.PipelineParams(collision=collision, max_hull_vertices=24)  # type: ignore[arg-type]
     asset = da.prepare(da.request_for_object("small_marker"), params, progress=False)
     md = asset.metadata
@@ -165,7 +167,7 @@ def test_outputs_load_in_mujoco_and_respect_cap(asset_env: Path, collision: str)
 
 
 @needs_meshes
-def test_default_cap_on_many_vertex_hull(asset_env: Path) -> None:  # noqa: F811
+def test_default_cap_on_many_vertex_hull(asset_env: Path) -> None:
     asset = da.prepare(da.request_for_object("mug"), HULL, progress=False)
     raw_hull = _load(SHARED_MESHES / "contactdb_objects/mug.stl").convex_hull
     assert len(raw_hull.vertices) > da.PipelineParams().max_hull_vertices

@@ -1,12 +1,14 @@
 """Source location, fetching and checksum verification of the asset pipeline."""
 
+# Fixtures are imported from assets_helpers, which pyflakes sees as unused / redefined:
+# ruff: noqa: F401, F811
 from __future__ import annotations
 
 import shutil
 from pathlib import Path
 
 import pytest
-from assets_helpers import SHARED_MESHES, asset_env, http_server, needs_meshes  # noqa: F401
+from assets_helpers import SHARED_MESHES, asset_env, http_server, needs_meshes
 
 import dexbench_assets as da
 
@@ -46,9 +48,7 @@ def _altered_source(tmp_path: Path) -> Path:
     return src
 
 
-def test_checksum_mismatch_and_opt_in(
-    asset_env: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch  # noqa: F811
-) -> None:
+def test_checksum_mismatch_and_opt_in(asset_env: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     src = _altered_source(tmp_path)
     monkeypatch.setenv("DEXBENCH_ASSET_SOURCE", str(src))
     req = da.request_for_object("cube")
@@ -76,13 +76,13 @@ def test_checksum_mismatch_and_opt_in(
     assert da.prepare(req, progress=False).metadata["verified"] is False
 
 
-def test_stand_ins_need_opt_in(asset_env: Path, monkeypatch: pytest.MonkeyPatch) -> None:  # noqa: F811
+def test_stand_ins_need_opt_in(asset_env: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("DEXBENCH_ALLOW_UNVERIFIED", "")
     with pytest.raises(da.ChecksumMismatchError, match="banana"):
         da.prepare(da.request_for_object("banana"), da.PipelineParams(collision="convex_hull"), progress=False)
 
 
-def test_missing_local_file(asset_env: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:  # noqa: F811
+def test_missing_local_file(asset_env: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     empty = tmp_path / "empty_source"
     empty.mkdir()
     monkeypatch.setenv("DEXBENCH_ASSET_SOURCE", str(empty))
@@ -97,13 +97,13 @@ def test_missing_local_file(asset_env: Path, tmp_path: Path, monkeypatch: pytest
     assert da.cache_status([custom]) == [("mine", "missing")]
 
 
-def test_file_url_source(asset_env: Path, monkeypatch: pytest.MonkeyPatch) -> None:  # noqa: F811
+def test_file_url_source(asset_env: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("DEXBENCH_ASSET_SOURCE", SHARED_MESHES.as_uri())
     asset = da.prepare(da.request_for_object("cube"), da.PipelineParams(collision="convex_hull"), progress=False)
     assert asset.metadata["verified"] is True
 
 
-def test_http_source_and_404(asset_env: Path, monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:  # noqa: F811
+def test_http_source_and_404(asset_env: Path, monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
     with http_server(SHARED_MESHES) as url:
         monkeypatch.setenv("DEXBENCH_ASSET_SOURCE", url)
         assert da.asset_source() == url
@@ -129,7 +129,7 @@ def test_http_source_and_404(asset_env: Path, monkeypatch: pytest.MonkeyPatch, t
             da.prepare(da.request_for_object("cube"), progress=False)
 
 
-def test_connection_refused_is_clear(asset_env: Path, monkeypatch: pytest.MonkeyPatch) -> None:  # noqa: F811
+def test_connection_refused_is_clear(asset_env: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     import socket
 
     with socket.socket() as s:  # a port with nobody listening
