@@ -253,6 +253,8 @@ def _build(
     """Fetch, verify, process and write a complete entry into a fresh temp dir; return the temp dir."""
     t_start = time.perf_counter()
     src = read_source(request)
+    if request.local_path is not None and src.git_sha1 != payload["source_git_sha1"]:
+        raise AssetError(f"mesh file {src.location} of {request.name!r} changed while being prepared; retry")
     label = src.location
     origin = request.relpath or request.local_path or "x.stl"
     suffix = pathlib.PurePosixPath(origin).suffix.lstrip(".") or "stl"
