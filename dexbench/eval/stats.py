@@ -1,0 +1,80 @@
+"""Aggregate statistics: mean, interquartile mean (IQM) and a stratified bootstrap confidence interval.
+
+Scores form a matrix ``(n_runs, n_tasks)``: one row per seed, one column per object (each entry the
+success rate of that seed's episodes on that object). As in rliable (Agarwal et al., 2021), the stratified
+bootstrap resamples runs with replacement independently within each task, and the IQM is the mean of the
+middle 50% of all scores (``scipy.stats.trim_mean(..., 0.25)`` over the flattened matrix). This is a
+small numpy re-implementation: rliable 1.2.0 breaks with pandas 3 and ignores ``random_state``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+Metric = Callable[[np.ndarray], float]
+
+DEFAULT_REPS = 2000
+DEFAULT_SEED = 0
+DEFAULT_LEVEL = 0.95
+
+
+def mean(scores: np.ndarray) -> float:
+    """Mean over every run and task."""
+    return float(np.mean(scores))
+
+
+def iqm(scores: np.ndarray) -> float:
+    """Interquartile mean: drop the lowest and highest 25% of all scores, average the rest.
+
+    Matches ``scipy.stats.trim_mean(scores, 0.25, axis=None)``: ``int(0.25 * n)`` values are cut from
+    each end of the sorted scores.
+    """
+    flat = np.sort(np.asarray(scores, dtype=np.float64).ravel())
+    cut = int(0.25 * flat.size)
+    return float(flat[cut : flat.size - cut].mean())
+
+
+METRICS: dict[str, Metric] = {"mean": mean, "iqm": iqm}
+
+
+@dataclass(frozen=True)
+class Interval:
+    """A point estimate with a bootstrap confidence interval."""
+
+    estimate: float
+    low: float
+    high: float
+
+
+def stratified_bootstrap_ci(
+    scores: np.ndarray,
+    metric: Metric,
+    reps: int = DEFAULT_REPS,
+    level: float = DEFAULT_LEVEL,
+    seed: int = DEFAULT_SEED,
+) -> Interval:
+    """Percentile CI of ``metric`` under the stratified (per-task) bootstrap of runs.
+
+    Args:
+        scores: ``(n_runs, n_tasks)`` matrix.
+        metric: maps a score matrix to a number (e.g. :func:`iqm`).
+        reps: bootstrap replicates.
+        level: confidence level (0.95: the 2.5th and 97.5th percentiles).
+        seed: seed of the resampling; the same seed gives the same interval.
+    """
+    scores = np.asarray(scores, dtype=np.float64)
+    if scores.ndim != 2 or 0 in scores.shape:
+        raise ValueError(f"scores must be a non-empty (n_runs, n_tasks) matrix, got shape {scores.shape}")
+    n_runs, n_tasks = scores.shape
+    rng = np.random.default_rng(seed)
+    cols = np.arange(n_tasks)
+    stats = np.empty(reps)
+    for i in range(reps):
+        rows = rng.integers(0, n_runs, size=(n_runs, n_tasks))
+        stats[i] = metric(scores[rows, cols])
+    alpha = (1.0 - level) / 2.0
+    low, high = np.percentile(stats, [100 * alpha, 100 * (1 - alpha)])
+    return Interval(metric(scores), float(low), float(high))

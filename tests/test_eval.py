@@ -1,0 +1,230 @@
+import copy
+import json
+
+import numpy as np
+import pytest
+from scipy.stats import trim_mean
+
+from dexbench.cli import main
+from dexbench.eval import EvalSettings, build_result, evaluate, load_policy_factory
+from dexbench.eval.leaderboard import build_table, submit
+from dexbench.eval.results import (
+    ResultValidationError,
+    comparable,
+    load_result,
+    parse_result,
+    result_schema,
+    validate_result,
+)
+from dexbench.eval.stats import iqm, stratified_bootstrap_ci
+
+pytestmark = pytest.mark.needs_meshes
+SETTINGS = EvalSettings(seeds=(0, 1), episodes=2, max_steps=15, collision="convex_hull")
+OBJECTS = ["cube", "mug"]
+
+
+@pytest.fixture(scope="module")
+def scripted_runs():
+    one = evaluate("scripted_policy:make", OBJECTS, SETTINGS, jobs=1)
+    two = evaluate("scripted_policy:make", OBJECTS, SETTINGS, jobs=2)
+    return one, two
+
+
+def _doc(per_object, split="custom", **kw):
+    return build_result(per_object, SETTINGS, split=split, policy="scripted_policy:make", method_name="wave",
+                        algorithm="scripted", command="pytest", **kw)  # fmt: skip
+
+
+def test_jobs_do_not_change_results(scripted_runs):
+    one, two = scripted_runs
+    assert one == two
+    assert comparable(_doc(one)) == comparable(_doc(two))
+    assert [e["object"] for e in one] == OBJECTS
+    unit = one[0]["seeds"][0]
+    assert unit["episodes"] == 2 and len(unit["final_rotation_error"]) == 2
+
+
+def test_scripted_eval_writes_schema_valid_file(scripted_runs, tmp_path):
+    doc = _doc(scripted_runs[0])
+    path = tmp_path / "r.json"
+    path.write_text(json.dumps(doc))
+    assert load_result(path)["method"]["name"] == "wave"
+    assert doc["task"]["env_ids"] == ["DexRotate-cube-v0", "DexRotate-mug-v0"]
+
+
+def test_cli_eval_end_to_end(tmp_path, capsys):
+    out = tmp_path / "zero.json"
+    assert main(["eval", "--policy", "zero", "--objects", "cube", "dice", "--episodes", "1", "--seeds", "3",
+                 "--max-steps", "10", "--collision", "convex_hull", "--out", str(out), "--quiet"]) == 0  # fmt: skip
+    doc = load_result(out)
+    assert doc["evaluation"]["seeds"] == [3] and doc["method"]["policy"] == "zero"
+    assert doc["evaluation"]["command"].startswith("dexbench ")
+    assert main(["leaderboard", "validate", str(out)]) == 0
+
+
+def test_policy_loaders():
+    import gymnasium as gym
+
+    space = gym.spaces.Box(-1, 1, (20,), np.float32)
+    random_a = load_policy_factory("random")(None, space, 1)
+    random_b = load_policy_factory("random")(None, space, 1)
+    assert np.array_equal(random_a.act(None), random_b.act(None)) and space.contains(random_a.act(None))
+    assert not load_policy_factory("zero")(None, space, 0).act(None).any()
+    with pytest.raises(ValueError, match="unknown policy"):
+        load_policy_factory("greedy")
+    with pytest.raises(ValueError, match="cannot import"):
+        load_policy_factory("no_such_module:make")
+    with pytest.raises(FileNotFoundError):
+        load_policy_factory("missing/model.zip")
+
+
+def test_sb3_model_zip_policy(tmp_path):
+    import gymnasium as gym
+    from stable_baselines3 import DDPG
+
+    env = gym.make("DexRotate-cube-v0", collision="convex_hull")
+    model = DDPG("MultiInputPolicy", env, learning_starts=10, buffer_size=100, policy_kwargs={"net_arch": [16]},
+                 seed=0)  # fmt: skip
+    path = tmp_path / "ddpg.zip"
+    model.save(path)
+    settings = EvalSettings(seeds=(0,), episodes=1, max_steps=5, collision="convex_hull")
+    result = evaluate(str(path), ["cube"], settings)
+    assert result[0]["seeds"][0]["episodes"] == 1
+
+
+# ------------------------------------------------------------------------------------- bad result files
+@pytest.fixture
+def good(scripted_runs):
+    return _doc(scripted_runs[0])
+
+
+def _issues(doc):
+    with pytest.raises(ResultValidationError) as err:
+        validate_result(doc)
+    return err.value.issues
+
+
+def _paths(doc):
+    return {issue.path for issue in _issues(doc)}
+
+
+def test_wrong_type_is_rejected_with_path(good):
+    good["results"][1]["seeds"][0]["successes"] = "2"
+    assert "$.results[1].seeds[0].successes" in _paths(good)
+
+
+def test_unknown_key_is_rejected(good):
+    good["method"]["secret_sauce"] = True
+    issues = _issues(good)
+    assert issues[0].path == "$.method" and "additionalProperties" in issues[0].rule
+
+
+def test_successes_above_episodes(good):
+    good["results"][0]["seeds"][1]["successes"] = 3
+    good["results"][0]["seeds"][1]["successes_any_step"] = 3
+    issue = next(i for i in _issues(good) if i.path == "$.results[0].seeds[1].successes")
+    assert issue.rule == "successes <= episodes"
+
+
+def test_missing_object_of_split(good):
+    good["task"]["split"] = "test"
+    assert "$.results" in _paths(good)
+    assert any("missing 29 test object" in i.message for i in _issues(good))
+
+
+def test_duplicate_object(good):
+    good["results"].append(copy.deepcopy(good["results"][0]))
+    good["task"]["env_ids"].append(good["results"][0]["env_id"])
+    assert "$.results[2].object" in _paths(good)
+
+
+def test_nan_and_duplicate_keys_rejected_at_parse():
+    with pytest.raises(ResultValidationError, match="NaN"):
+        parse_result('{"a": NaN}')
+    with pytest.raises(ResultValidationError, match="duplicate key"):
+        parse_result('{"a": 1, "a": 2}')
+
+
+def test_nan_in_document_rejected(good):
+    good["results"][0]["seeds"][0]["final_rotation_error"][0] = float("nan")
+    text = json.dumps(good)  # Python writes NaN; strict parsing refuses it
+    with pytest.raises(ResultValidationError):
+        parse_result(text)
+
+
+def test_unknown_env_version(good):
+    good["task"]["env_version"] = 7
+    issue = next(i for i in _issues(good) if i.path == "$.task.env_version")
+    assert issue.rule == "known env version"
+
+
+def test_tampered_aggregate(good):
+    good["aggregates"]["final_success"]["iqm"]["estimate"] = 0.99
+    issue = next(i for i in _issues(good) if i.path == "$.aggregates.final_success.iqm.estimate")
+    assert "consistent" in issue.rule
+
+
+def test_schema_copy_in_leaderboard_folder_is_identical():
+    from pathlib import Path
+
+    shipped = json.loads((Path(__file__).resolve().parents[1] / "leaderboard" / "schema.json").read_text())
+    assert shipped == result_schema()
+    assert result_schema()["$schema"].endswith("2020-12/schema")
+
+
+# ------------------------------------------------------------------------------------------ statistics
+def test_iqm_matches_scipy():
+    rng = np.random.default_rng(0)
+    for shape in [(3, 29), (3, 85), (5, 7), (1, 4)]:
+        x = rng.uniform(size=shape)
+        assert iqm(x) == pytest.approx(trim_mean(x, 0.25, axis=None))
+    assert iqm(np.arange(1, 9)) == 4.5
+
+
+def test_bootstrap_known_cases():
+    # One task, runs {0, 1}: a resample's mean is 0, 0.5 or 1 (probabilities 1/4, 1/2, 1/4).
+    ci = stratified_bootstrap_ci(np.array([[0.0], [1.0]]), np.mean, reps=4000, seed=1)
+    assert (ci.estimate, ci.low, ci.high) == (0.5, 0.0, 1.0)
+    constant = stratified_bootstrap_ci(np.full((3, 10), 0.4), iqm)
+    assert constant.low == constant.high == pytest.approx(0.4)
+    x = np.random.default_rng(2).uniform(size=(3, 29))
+    a, b = stratified_bootstrap_ci(x, iqm, seed=5), stratified_bootstrap_ci(x, iqm, seed=5)
+    assert a == b and a.low <= a.estimate <= a.high
+    # Stratified: each task keeps its own runs, so a task-constant matrix has a degenerate CI.
+    cols = np.tile(np.linspace(0, 1, 10), (3, 1))
+    strat = stratified_bootstrap_ci(cols, np.mean)
+    assert strat.low == pytest.approx(strat.high)
+
+
+def test_bootstrap_against_rliable_optional():
+    rliable = pytest.importorskip("rliable.library", reason="optional cross-check against rliable")
+    x = np.random.default_rng(3).uniform(size=(5, 20))
+    ours = stratified_bootstrap_ci(x, iqm, reps=5000)
+    _, cis = rliable.get_interval_estimates({"m": x}, lambda s: np.array([iqm(s)]), reps=5000)
+    assert ours.low == pytest.approx(cis["m"][0][0], abs=0.03)
+
+
+# ---------------------------------------------------------------------------------------- leaderboard
+def test_submit_refuses_invalid_and_duplicates_and_builds_table(tmp_path, monkeypatch):
+    entries = tmp_path / "entries"
+    monkeypatch.setattr("dexbench.eval.results.semantic_issues", lambda doc: [])  # a 2-object "split"
+    per_object = evaluate("zero", OBJECTS, SETTINGS)
+    for name, split in [("zero", "test"), ("scripted", "train")]:
+        doc = _doc(per_object, split=split)
+        doc["method"]["name"] = name
+        path = tmp_path / f"{name}.json"
+        path.write_text(json.dumps(doc))
+        assert submit(path, entries).name == f"{name}--{split}.json"
+    with pytest.raises(FileExistsError):
+        submit(tmp_path / "zero.json", entries)
+    bad = json.loads((tmp_path / "zero.json").read_text())
+    bad["method"]["name"] = "broken"
+    bad["results"][0]["seeds"] = "none"
+    (tmp_path / "broken.json").write_text(json.dumps(bad))
+    with pytest.raises(ResultValidationError, match=r"\$\.results\[0\]\.seeds"):
+        submit(tmp_path / "broken.json", entries)
+    assert sorted(p.name for p in entries.iterdir()) == ["scripted--train.json", "zero--test.json"]
+    table = build_table(entries)
+    rows = [line for line in table.splitlines() if line.startswith("| 1 ") or line.startswith("| 2 ")]
+    assert rows[0].split("|")[2].strip() == "zero"  # has a held-out entry: ranked first
+    assert "`zero--test.json`" in table and "`scripted--train.json`" in table
