@@ -190,7 +190,7 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="evaluation seeds")
     ev.add_argument("--max-steps", type=int, default=100)
     ev.add_argument("--observation", choices=("state", "point_cloud"), default="state",
-                    help="observation the policy was trained with (point_cloud adds PointCloudObservation)")  # fmt: skip
+                    help="the policy's training observation (point_cloud adds PointCloudObservation)")  # fmt: skip
     ev.add_argument("--num-points", type=int, default=128)
     ev.add_argument("--jobs", type=int, default=1, help="parallel worker processes (results do not depend on it)")
     ev.add_argument("--out", required=True, help="result JSON path")

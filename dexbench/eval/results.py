@@ -35,6 +35,7 @@ KNOWN_ENV_VERSIONS = (ENV_VERSION,)
 #: Keys that vary between identical evaluations (excluded when comparing runs).
 VOLATILE_KEYS = ("timestamp", "timing")
 TOLERANCE = 1e-9
+CONSISTENT = "aggregates consistent with raw counts"
 
 
 @cache
@@ -333,9 +334,9 @@ def _compare(expected: Any, actual: Any, path: str, issues: list[Issue]) -> None
             _compare(value, other, f"{path}[{k}]", issues)
     elif isinstance(expected, float):
         if not isinstance(actual, (int, float)) or not math.isclose(expected, actual, rel_tol=0, abs_tol=TOLERANCE):
-            issues.append(Issue(path, "aggregates consistent with raw counts", f"recomputed {expected!r}, file has {actual!r}"))
+            issues.append(Issue(path, CONSISTENT, f"recomputed {expected!r}, file has {actual!r}"))
     elif expected != actual:
-        issues.append(Issue(path, "aggregates consistent with raw counts", f"recomputed {expected!r}, file has {actual!r}"))
+        issues.append(Issue(path, CONSISTENT, f"recomputed {expected!r}, file has {actual!r}"))
 
 
 def validate_result(doc: Any, source: str = "<result>") -> dict[str, Any]:
