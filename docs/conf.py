@@ -35,7 +35,8 @@ extensions = [
 ]
 source_suffix = {".md": "markdown", ".rst": "restructuredtext"}
 exclude_patterns = ["_build", "_generated", "_scripts", ".gitignore", "Thumbs.db", ".DS_Store"]
-myst_enable_extensions = ["colon_fence", "dollarmath", "deflist"]
+myst_enable_extensions = ["colon_fence", "deflist"]
+# No math: MathJax would come from a CDN and these docs build and read offline.
 myst_heading_anchors = 3
 
 html_theme = "furo"

@@ -82,16 +82,16 @@ def gen_spec() -> None:
     rows: list[list[str]] = []
     idx = 0
     for j in hand.JOINTS:
-        rows.append([str(idx), "hand joint position", f"`{j}`", "rad", "$s_r$ joint angles"])
+        rows.append([str(idx), "hand joint position", f"`{j}`", "rad", "`s_r` joint angles"])
         idx += 1
     for j in hand.JOINTS:
-        rows.append([str(idx), "hand joint velocity", f"`{j}`", "rad/s", "$s_r$ joint velocities"])
+        rows.append([str(idx), "hand joint velocity", f"`{j}`", "rad/s", "`s_r` joint velocities"])
         idx += 1
     obj = [
-        ("object position (centre of mass, world frame)", ("x", "y", "z"), "m", "$s_o$ Cartesian coordinates"),
-        ("object quaternion (`w x y z`)", ("w", "x", "y", "z"), "-", "$s_o$ quaternion"),
-        ("object linear velocity (world frame)", ("x", "y", "z"), "m/s", "$s_o$ translational velocities"),
-        ("object angular velocity (object frame)", ("x", "y", "z"), "rad/s", "$s_o$ rotational velocities"),
+        ("object position (centre of mass, world frame)", ("x", "y", "z"), "m", "`s_o` Cartesian coordinates"),
+        ("object quaternion (`w x y z`)", ("w", "x", "y", "z"), "-", "`s_o` quaternion"),
+        ("object linear velocity (world frame)", ("x", "y", "z"), "m/s", "`s_o` translational velocities"),
+        ("object angular velocity (object frame)", ("x", "y", "z"), "rad/s", "`s_o` rotational velocities"),
     ]
     for what, comps, unit, paper in obj:
         for c in comps:
