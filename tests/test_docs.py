@@ -45,6 +45,25 @@ def _entry_methods() -> set[str]:
     return {json.loads(p.read_text())["method"]["name"] for p in (REPO / "leaderboard" / "entries").glob("*.json")}
 
 
+def _subcommands() -> list[str]:
+    """``dexbench``, ``dexbench assets``, ``dexbench assets prepare``, ... from the CLI's parser."""
+    import argparse
+
+    from dexbench.cli import build_parser
+
+    out = []
+
+    def walk(parser: argparse.ArgumentParser, path: str) -> None:
+        out.append(path)
+        for action in parser._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                for name, sub in action.choices.items():
+                    walk(sub, f"{path} {name}")
+
+    walk(build_parser(), "dexbench")
+    return out
+
+
 @pytest.fixture(scope="module")
 def site(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """Build the docs strictly (quick gallery) into a temporary folder; returns the HTML folder."""
@@ -78,10 +97,10 @@ def test_build_outputs(site: Path) -> None:
         assert joint in env_page
     for actuator in hand.ACTUATORS:
         assert actuator in env_page
+    assert "Gaussian noise" in env_page  # RotateConfig's field descriptions made it into the table
     cli_page = (site / "cli.html").read_text()
-    for sub in ("assets prepare", "assets list", "assets verify", "assets add", "dexbench eval",
-                "leaderboard validate", "leaderboard submit", "leaderboard build"):  # fmt: skip
-        assert sub in cli_page, sub
+    for path in _subcommands():
+        assert f"usage: {path}" in cli_page, path
     api_page = (site / "api.html").read_text()
     for name in ("dexbench.DexRotateEnv", "dexbench.RotateConfig", "dexbench.eval.evaluate",
                  "dexbench.wrappers.PointCloudObservation", "dexbench_assets.prepare"):  # fmt: skip

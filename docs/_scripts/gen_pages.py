@@ -21,7 +21,6 @@ import os
 import re
 import subprocess
 import sys
-import textwrap
 import time
 from pathlib import Path
 
@@ -125,7 +124,7 @@ def gen_spec() -> None:
     )
 
     cfg = dexbench.RotateConfig()
-    descs = _attribute_docs(dexbench.RotateConfig.__doc__ or "")
+    descs = _described_fields(dexbench.RotateConfig)
     crow = []
     for f in dataclasses.fields(cfg):
         crow.append([f"`{f.name}`", f"`{getattr(cfg, f.name)!r}`", descs.get(f.name, "")])
@@ -143,7 +142,7 @@ def gen_spec() -> None:
     from dexbench.eval import EvalSettings
     from dexbench.eval.results import BOOTSTRAP
 
-    edescs = _attribute_docs(EvalSettings.__doc__ or "")
+    edescs = _described_fields(EvalSettings)
     ev = EvalSettings()
     erow = [[f"`{f.name}`", f"`{getattr(ev, f.name)!r}`", edescs.get(f.name, "")] for f in dataclasses.fields(ev)]
     _write(
@@ -176,18 +175,47 @@ def gen_spec() -> None:
 def _attribute_docs(doc: str) -> dict[str, str]:
     """``name: description`` pairs of a google-style ``Attributes:`` section."""
     out: dict[str, str] = {}
-    section = doc.split("Attributes:", 1)[-1]
-    current = None
-    for line in textwrap.dedent(section).splitlines():
-        m = re.match(r"^\s{4}(\w+): (.*)$", line)
-        if m:
+    lines = doc.split("Attributes:", 1)[-1].splitlines()[1:]
+    base, current = None, None
+    for line in lines:
+        if not line.strip():
+            continue
+        indent = len(line) - len(line.lstrip())
+        base = indent if base is None else base
+        m = re.match(r"^(\w+): (.*)$", line.strip())
+        if indent < base:
+            break
+        if indent == base and m:
             current = m.group(1)
             out[current] = m.group(2).strip()
-        elif current and line.startswith("        "):
+        elif current:
             out[current] += " " + line.strip()
-        elif line.strip() and not line.startswith(" "):
-            break
-    return {k: v.replace("``", "`") for k, v in out.items()}
+    return {k: _rst_to_myst(v) for k, v in out.items()}
+
+
+def _rst_to_myst(text: str) -> str:
+    """Docstring reST (````code````, ``:class:`X```) as MyST inline markup."""
+    return re.sub(r":(class|func|meth|attr|mod|data|exc):`", r"{py:\1}`", text.replace("``", "`"))
+
+
+#: Descriptions for fields their class's docstring lacks (taken from the code that uses them); report upstream.
+UNDOCUMENTED_FIELDS = {
+    "EvalSettings.extra_env_kwargs": "extra keyword arguments of every `gymnasium.make` in the harness "
+    "(`dexbench.eval.harness.make_eval_env`; missing from the class docstring)",
+}
+
+
+def _described_fields(cls: type) -> dict[str, str]:
+    """Descriptions of every dataclass field of ``cls`` (a field without one fails the build)."""
+    descs = _attribute_docs(cls.__doc__ or "")
+    for key, text in UNDOCUMENTED_FIELDS.items():
+        owner, _, name = key.partition(".")
+        if owner == cls.__qualname__ and name not in descs:
+            descs[name] = text
+    missing = [f.name for f in dataclasses.fields(cls) if f.name not in descs]
+    if missing:
+        raise RuntimeError(f"{cls.__qualname__}'s docstring describes no {missing} (Attributes: section)")
+    return descs
 
 
 def _version_history(doc: str) -> str:
@@ -204,7 +232,7 @@ def _version_history(doc: str) -> str:
             current = None
     if not bullets:
         raise RuntimeError("no version history found in dexbench.envs.rotate's docstring")
-    return "\n".join("- " + " ".join(b).replace("``", "`") for b in bullets) + "\n"
+    return "\n".join("- " + _rst_to_myst(" ".join(b)) for b in bullets) + "\n"
 
 
 # ------------------------------------------------------------------------------------------------ CLI
