@@ -16,7 +16,7 @@ import dexbench  # noqa: F401
 from dexbench.envs.rotate import DexRotateEnv
 from dexbench.models import object_model
 
-#: ``slowest`` is the object with the highest CoACD step cost in ``python benchmarks/step_scan.py``.
+#: ``slowest`` is the object with the highest CoACD step cost in ``python -m benchmarks.step_scan``.
 OBJECTS = ("cube", "bleach_cleanser", "headphones")
 
 

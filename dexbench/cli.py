@@ -83,10 +83,27 @@ def _cmd_assets_add(args: argparse.Namespace) -> int:
     return 0
 
 
+def _policy_defaults(policy: str) -> dict:
+    """Method name, algorithm and declared training facts of a policy spec (from a baseline's sidecar)."""
+    import re
+    from pathlib import Path
+
+    from dexbench.eval.policy import SIDECAR
+
+    path = Path(policy.split(":", 2)[-1])
+    if path.suffix != ".zip":
+        return {"name": re.sub(r"[^A-Za-z0-9 ._+()-]", "-", policy)[:80], "algorithm": policy}
+    side_path = path.with_name(SIDECAR)
+    side = json.loads(side_path.read_text()) if side_path.is_file() else {}
+    name = re.sub(r"[^A-Za-z0-9._+()-]", "-", path.parent.name or path.stem).strip("-.") or "sb3-model"
+    return {"name": name[:80], "algorithm": "ddpg+her" if side else "sb3",
+            "training_env_steps": side.get("training_env_steps"), "training_objects": side.get("training_objects")}
+
+
 def _cmd_eval(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from dexbench.eval import EvalSettings, build_result, evaluate, write_json_atomic
+    from dexbench.eval import EvalSettings, build_result, evaluate, validate_result, write_json_atomic
 
     names = _object_names(args)
     split = "custom" if args.objects else args.split
@@ -99,13 +116,20 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     wall = time.perf_counter() - start
     episodes = len(names) * len(settings.seeds) * settings.episodes
     command = "dexbench " + " ".join(sys.argv[1:]) if args.command_line is None else args.command_line
+    defaults = _policy_defaults(args.policy)
+    training_objects = args.training_objects or defaults.get("training_objects") or "none"
+    if isinstance(training_objects, list) and tuple(training_objects) in (SPLITS["train"], SPLITS["all"]):
+        training_objects = "train" if tuple(training_objects) == SPLITS["train"] else "all"
     doc = build_result(
-        per_object, settings, split=split, policy=args.policy, method_name=args.method_name or args.policy,
-        algorithm=args.algorithm or args.policy, training_objects=args.training_objects,
-        hyperparameters=json.loads(args.hyperparameters), training_env_steps=args.training_env_steps,
+        per_object, settings, split=split, policy=args.policy, method_name=args.method_name or defaults["name"],
+        algorithm=args.algorithm or defaults["algorithm"], training_objects=training_objects,
+        hyperparameters=json.loads(args.hyperparameters),
+        training_env_steps=args.training_env_steps if args.training_env_steps is not None
+        else defaults.get("training_env_steps") or 0,
         compute_notes=args.compute_notes, command=command,
         timing={"wall_s": wall, "episodes_per_s": episodes / wall, "jobs": args.jobs},
     )  # fmt: skip
+    validate_result(doc, args.out)  # never write a file the leaderboard would refuse
     write_json_atomic(Path(args.out), doc)
     fs = doc["aggregates"]["final_success"]
     print(f"{args.out}: {len(names)} objects x {len(settings.seeds)} seeds x {settings.episodes} episodes in "
@@ -154,6 +178,52 @@ def _cmd_leaderboard_build(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_train(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from baselines.configs import BUDGETS
+    from baselines.train import budget_config, eval_command, train
+
+    variant = args.variant
+    config = budget_config(args.budget, variant)
+    if args.total_env_steps:
+        config = config.replace(total_env_steps=args.total_env_steps)
+    if args.collision:
+        config = config.replace(collision=args.collision)
+    if variant == "oracle":
+        objects = objects_of([args.object])
+    elif args.objects:
+        objects = objects_of(list(args.objects))
+    else:
+        objects = objects_of(BUDGETS[args.budget].multitask_objects)
+    run_dir = Path(args.run_dir or f"runs/{variant}-{args.object if variant == 'oracle' else len(objects)}-"
+                   f"{args.budget}-s{args.seed}")  # fmt: skip
+    model = train(variant, run_dir, objects=objects, config=config, seed=args.seed, encoder=args.encoder,
+                  finetune=args.finetune, resume=args.resume, budget=args.budget)  # fmt: skip
+    print(f"saved {model}\nevaluate with:\n  {eval_command(run_dir, 'test' if variant != 'oracle' else '', None if variant != 'oracle' else objects)}")  # noqa: E501
+    return 0
+
+
+def _cmd_train_encoder(args: argparse.Namespace) -> int:
+    import dataclasses
+    from pathlib import Path
+
+    import torch
+
+    from baselines.pointnet import EncoderConfig, pretrain
+
+    torch.set_num_threads(max(1, args.threads))
+    config = EncoderConfig()
+    overrides = {k: v for k, v in (("epochs", args.epochs), ("samples_per_object", args.samples_per_object)) if v}
+    config = dataclasses.replace(config, **overrides)
+    train_objects = objects_of(list(args.objects)) if args.objects else objects_of("train")
+    heldout = () if args.objects else objects_of("test")
+    path, metrics = pretrain(train_objects, heldout, Path(args.out), config, collision=args.collision)
+    summary = {k: v for k, v in metrics.items() if k != "history"}
+    print(f"saved {path}\n{json.dumps(summary, indent=1)}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every ``dexbench`` subcommand."""
     parser = argparse.ArgumentParser(prog="dexbench", description=__doc__)
@@ -196,8 +266,9 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--out", required=True, help="result JSON path")
     ev.add_argument("--method-name", help="name on the leaderboard (default: the policy spec)")
     ev.add_argument("--algorithm", help="algorithm label (default: the policy spec)")
-    ev.add_argument("--training-objects", default="none", help="none | train | test | all")
-    ev.add_argument("--training-env-steps", type=int, default=0, help="declared training budget (env steps)")
+    ev.add_argument("--training-objects", help="none | train | test | all (default: a baseline's own record)")
+    ev.add_argument("--training-env-steps", type=int, help="declared training budget in env steps (default: a "
+                    "baseline's own record, else 0)")  # fmt: skip
     ev.add_argument("--hyperparameters", default="{}", help="JSON object of the method's hyperparameters")
     ev.add_argument("--compute-notes", help="free text on the compute used")
     ev.add_argument("--command-line", help=argparse.SUPPRESS)
@@ -218,6 +289,37 @@ def build_parser() -> argparse.ArgumentParser:
     bld.add_argument("--root", default="leaderboard", help="leaderboard folder")
     bld.add_argument("--out", help="write the table here instead of stdout")
     bld.set_defaults(func=_cmd_leaderboard_build)
+
+    tr = sub.add_parser("train", help="train a reference baseline (needs the [train] extra)").add_subparsers(
+        dest="train_command", required=True
+    )
+    for variant, text in (("oracle", "single-object DDPG+HER oracle"), ("multitask", "vanilla multi-task DDPG+HER"),
+                          ("geometry", "geometry-aware multi-task DDPG+HER (PointNet features)")):  # fmt: skip
+        p = tr.add_parser(variant, help=text)
+        p.set_defaults(func=_cmd_train, variant=variant)
+        p.add_argument("--budget", choices=("smoke", "short", "paper"), default="smoke")
+        p.add_argument("--seed", type=int, default=0)
+        p.add_argument("--run-dir", help="run folder (default runs/<variant>-...)")
+        p.add_argument("--resume", action="store_true", help="continue from the run folder's latest checkpoint")
+        p.add_argument("--total-env-steps", type=int, help="override the budget's env steps")
+        p.add_argument("--collision", choices=COLLISION_MODES, help="override the budget's collision geometry")
+        if variant == "oracle":
+            p.add_argument("--object", required=True)
+        else:
+            p.add_argument("--objects", nargs="+", help="training objects (default: the budget's)")
+        if variant == "geometry":
+            p.add_argument("--encoder", required=True, help="checkpoint from `dexbench train encoder`")
+            p.add_argument("--finetune", action="store_true", help="train the encoder too (the paper's ablation)")
+        else:
+            p.set_defaults(encoder=None, finetune=False)
+    enc = tr.add_parser("encoder", help="pre-train the PointNet encoder on the training objects")
+    enc.add_argument("--out", default="runs/encoder")
+    enc.add_argument("--objects", nargs="+", help="objects to train on (default: the 85 training objects)")
+    enc.add_argument("--epochs", type=int)
+    enc.add_argument("--samples-per-object", type=int)
+    enc.add_argument("--collision", choices=COLLISION_MODES, default="coacd")
+    enc.add_argument("--threads", type=int, default=2)
+    enc.set_defaults(func=_cmd_train_encoder)
     return parser
 
 

@@ -125,6 +125,8 @@ class PipelineParams:
         coacd_threshold: CoACD concavity threshold (lower = more, finer pieces, slower).
         coacd_seed: CoACD random seed (CoACD is deterministic for a fixed seed).
         max_hull_vertices: cap on the vertex count of every convex piece.
+        coacd_mcts_iterations, coacd_mcts_max_depth: CoACD's tree-search budget, lighter than its defaults
+            (150, 3): 2-3x faster at equal fidelity (``benchmarks/coacd_mcts_study.py``).
         coacd_*: remaining CoACD knobs, fixed at CoACD's defaults.
     """
 
@@ -136,8 +138,8 @@ class PipelineParams:
     coacd_preprocess_resolution: int = 50
     coacd_resolution: int = 2000
     coacd_mcts_nodes: int = 20
-    coacd_mcts_iterations: int = 150
-    coacd_mcts_max_depth: int = 3
+    coacd_mcts_iterations: int = 60
+    coacd_mcts_max_depth: int = 2
     coacd_max_convex_hull: int = -1
     coacd_merge: bool = True
     coacd_pca: bool = False

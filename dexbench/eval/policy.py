@@ -7,12 +7,14 @@ A policy spec is one of:
 - ``module:factory`` (e.g. ``mypkg.policies:make``): ``factory(observation_space, action_space, seed)``
   returning a :class:`Policy`;
 - a Stable-Baselines3 model zip (``path/to/model.zip``, or ``sb3:ALGO:path`` to name the algorithm), acting
-  deterministically. A ``vecnormalize.pkl`` beside the zip, if present, normalises its observations.
+  deterministically. A ``vecnormalize.pkl`` beside the zip, if present, normalises its observations; a
+  ``dexbench_policy.json`` beside it names the (sub)class to load it with (``"algorithm": "module:Class"``).
 """
 
 from __future__ import annotations
 
 import importlib
+import json
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
@@ -21,6 +23,8 @@ import gymnasium as gym
 import numpy as np
 
 Observation = Any
+#: Written by the baselines beside ``model.zip``: ``{"algorithm": "module:Class", ...}``.
+SIDECAR = "dexbench_policy.json"
 
 
 @runtime_checkable
@@ -80,14 +84,25 @@ class SB3Policy:
         import stable_baselines3 as sb3
 
         self.path = path
-        if algorithm is not None:
+        sidecar = path.with_name(SIDECAR)
+        if algorithm is None and sidecar.is_file():
+            algorithm = json.loads(sidecar.read_text()).get("algorithm")
+        if algorithm is not None and ":" in algorithm:  # an SB3 subclass, e.g. baselines.sb3_ext:DexDDPG
+            module_name, _, attr = algorithm.partition(":")
+            classes = [getattr(importlib.import_module(module_name), attr)]
+        elif algorithm is not None:
             classes = [getattr(sb3, algorithm.upper())]
         else:
             classes = [sb3.DDPG, sb3.TD3, sb3.SAC, sb3.PPO, sb3.A2C]
+        from stable_baselines3.common.buffers import DictReplayBuffer, ReplayBuffer
+
         errors = []
         for cls in classes:
+            # Acting needs no replay buffer: a plain one avoids HER's need for an env at load time.
             try:
-                self.model = cls.load(str(path), device="cpu")
+                self.model = cls.load(str(path), device="cpu", custom_objects={
+                    "replay_buffer_class": DictReplayBuffer if cls.policy_aliases.get("MultiInputPolicy") else
+                    ReplayBuffer, "replay_buffer_kwargs": {}})  # fmt: skip
                 break
             except Exception as err:  # noqa: BLE001 - try the next algorithm, report all below
                 errors.append(f"{cls.__name__}: {err}")

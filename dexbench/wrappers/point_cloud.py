@@ -79,6 +79,29 @@ def _quat_to_mat(quat: np.ndarray) -> np.ndarray:
     return mat.reshape(3, 3)
 
 
+def quats_to_mats(quats: np.ndarray) -> np.ndarray:
+    """Rotation matrices (B, 3, 3) of quaternions (B, 4) (w, x, y, z; normalised here)."""
+    q = np.asarray(quats, dtype=np.float64)
+    w, x, y, z = (q / np.linalg.norm(q, axis=-1, keepdims=True)).T
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        axis=-2,
+    )
+
+
+def rotate_batch(points: np.ndarray, normals: np.ndarray | None, quats: np.ndarray) -> np.ndarray:
+    """Batched form of the wrapper's cloud: (B, N, 3) points (+ normals) posed by (B, 4) quaternions."""
+    rot = quats_to_mats(quats)
+    out = [np.einsum("bij,bnj->bni", rot, points)]
+    if normals is not None:
+        out.append(np.einsum("bij,bnj->bni", rot, normals))
+    return np.concatenate(out, axis=-1).astype(np.float32)
+
+
 class PointCloudObservation(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
     """Add ``point_cloud`` (and ``goal_point_cloud``) to a DexRotate env's ``Dict`` observation.
 
