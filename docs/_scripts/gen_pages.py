@@ -10,7 +10,7 @@ Everything lands in ``docs/_generated/`` (git-ignored). Gallery modes (``DEXBENC
 - ``quick`` (default, CI): the first ``QUICK_PER_SPLIT`` objects of each split in the paper's order,
   ``collision="convex_hull"``, 128 x 128 pixels;
 - ``full``: all 114 objects with the default CoACD collision geometry, 256 x 256 pixels (prepares every
-  object's CoACD decomposition first: about 10 minutes on 2 cores with a cold cache).
+  object's CoACD decomposition first, in parallel over the machine's cores).
 """
 
 from __future__ import annotations
