@@ -222,3 +222,12 @@ def test_render_rgb_array_shows_goal_marker():
     u = env.unwrapped
     assert u.model.geom_rgba[u.model.geom("target:visual").id, 3] < 1.0  # translucent goal copy
     env.close()
+
+
+def test_easy_variant_needs_a_turn():
+    env = gym.make("DexRotateEasy-cube-v0", collision="convex_hull")
+    for seed in range(4):
+        obs, info = env.reset(seed=seed)
+        yaw = 2 * np.arctan2(obs["desired_goal"][3], obs["desired_goal"][0])
+        assert 0.3 <= yaw <= 0.5
+        assert info["rotation_error"] > 0.15  # zero action leaves the object near yaw 0: not a success
