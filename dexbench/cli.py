@@ -226,7 +226,9 @@ def _cmd_train_encoder(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every ``dexbench`` subcommand."""
-    parser = argparse.ArgumentParser(prog="dexbench", description=__doc__)
+    parser = argparse.ArgumentParser(
+        prog="dexbench", description="dexbench: assets, evaluation, leaderboard and baselines of DexRotate."
+    )
     sub = parser.add_subparsers(dest="command", required=True)
 
     assets = sub.add_parser("assets", help="fetch, verify and prepare object meshes").add_subparsers(

@@ -36,6 +36,8 @@ class EvalSettings:
         collision: collision geometry of the envs.
         observation: ``state`` or ``point_cloud`` (adds :class:`~dexbench.PointCloudObservation`).
         num_points: points per cloud with ``point_cloud``.
+        extra_env_kwargs: further ``gymnasium.make`` kwargs of every env (e.g. ``reward_type``); keep empty
+            for leaderboard runs.
     """
 
     seeds: tuple[int, ...] = (0, 1, 2)
