@@ -228,3 +228,10 @@ def test_submit_refuses_invalid_and_duplicates_and_builds_table(tmp_path, monkey
     rows = [line for line in table.splitlines() if line.startswith("| 1 ") or line.startswith("| 2 ")]
     assert rows[0].split("|")[2].strip() == "zero"  # has a held-out entry: ranked first
     assert "`zero--test.json`" in table and "`scripted--train.json`" in table
+    # A custom object list (e.g. a single-object oracle) is accepted and listed apart, unranked.
+    oracle = _doc(per_object, split="custom")
+    oracle["method"]["name"] = "oracle cube"
+    (tmp_path / "oracle.json").write_text(json.dumps(oracle))
+    assert submit(tmp_path / "oracle.json", entries).name.startswith("oracle-cube--custom-")
+    table = build_table(entries)
+    assert "Single-object and custom-subset results" in table and "| oracle cube |" in table
