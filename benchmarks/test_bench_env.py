@@ -17,7 +17,7 @@ from dexbench.envs.rotate import DexRotateEnv
 from dexbench.models import object_model
 
 #: ``slowest`` is the object with the highest CoACD step cost in ``python -m benchmarks.step_scan``.
-OBJECTS = ("cube", "bleach_cleanser", "headphones")
+OBJECTS = ("cube", "bleach_cleanser", "f_cups")
 
 
 def paired_step_times(env: DexRotateEnv, episodes: int = 4, steps: int = 100) -> tuple[float, float]:

@@ -41,10 +41,6 @@ PAGES = {
 }
 
 
-def _entry_methods() -> set[str]:
-    return {json.loads(p.read_text())["method"]["name"] for p in (REPO / "leaderboard" / "entries").glob("*.json")}
-
-
 def _subcommands() -> list[str]:
     """``dexbench``, ``dexbench assets``, ``dexbench assets prepare``, ... from the CLI's parser."""
     import argparse
@@ -175,16 +171,22 @@ def test_page_loads_with_images(server: str, browser, key: str) -> None:
 
 
 def test_leaderboard_rows(server: str, browser) -> None:
-    """One table row per committed method (none while leaderboard/entries/ is empty)."""
-    methods = _entry_methods()
+    """One row per committed method: split entries in the ranked table, custom subsets in a second one."""
+    entries = [json.loads(p.read_text()) for p in (REPO / "leaderboard" / "entries").glob("*.json")]
+    ranked = {e["method"]["name"] for e in entries if e["task"]["split"] != "custom"}
+    custom = {e["method"]["name"] for e in entries if e["task"]["split"] == "custom"}
     page = _open(browser, f"{server}/leaderboard.html")
     try:
-        assert page.locator(".leaderboard-table table").count() == 1
-        rows = page.locator(".leaderboard-table table tbody tr")
-        assert rows.count() == len(methods)
-        shown = {rows.nth(i).locator("td").nth(1).inner_text().strip() for i in range(rows.count())}
-        assert shown == methods
-        if not methods:
+        tables = page.locator(".leaderboard-table table")
+        assert tables.count() == 1 + bool(custom)
+        for index, methods in ((0, ranked), (1, custom)):
+            if index >= tables.count():
+                continue
+            rows = tables.nth(index).locator("tbody tr")
+            column = 1 if index == 0 else 0  # the ranked table starts with the rank
+            shown = {rows.nth(i).locator("td").nth(column).inner_text().strip() for i in range(rows.count())}
+            assert rows.count() == len(methods) and shown == methods
+        if not entries:
             assert "no entries" in page.inner_text("article")
         else:
             assert _broken_images(page) == [] and page.locator("img[src*='success_per_object']").count() >= 1

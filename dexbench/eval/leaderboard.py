@@ -50,7 +50,7 @@ def _fmt_ci(metric: dict[str, Any]) -> str:
 
 
 def build_table(entries_dir: Path | None = None) -> str:
-    """Markdown: one row per method, ranked by held-out (test) IQM of final success, then its CI.
+    """Markdown: one row per method, ranked by held-out (test) IQM of final success, its CI's low end, the mean.
 
     Entries on a custom object list (e.g. a single-object oracle) follow in a second, unranked table.
     """
@@ -65,12 +65,12 @@ def build_table(entries_dir: Path | None = None) -> str:
         row["splits"][doc["task"]["split"]] = doc
         row["files"].append(path.name)
 
-    def rank_key(row: dict[str, Any]) -> tuple[float, float, float]:
+    def rank_key(row: dict[str, Any]) -> tuple[float, float, float, float]:
         test = row["splits"].get("test")
         if test is None:
-            return (1.0, 0.0, 0.0)
+            return (1.0, 0.0, 0.0, 0.0)
         fs = test["aggregates"]["final_success"]
-        return (0.0, -fs["iqm"]["estimate"], -fs["iqm"]["ci"][0])
+        return (0.0, -fs["iqm"]["estimate"], -fs["iqm"]["ci"][0], -fs["mean"]["estimate"])
 
     lines = [
         "| rank | method | algorithm | observation | held-out IQM [95% CI] | held-out mean [95% CI] "
