@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shlex
 import sys
 import time
 from collections.abc import Sequence
@@ -115,7 +116,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     per_object = evaluate(args.policy, names, settings, jobs=args.jobs, progress=not args.quiet)
     wall = time.perf_counter() - start
     episodes = len(names) * len(settings.seeds) * settings.episodes
-    command = "dexbench " + " ".join(sys.argv[1:]) if args.command_line is None else args.command_line
+    command = "dexbench " + shlex.join(args.argv) if args.command_line is None else args.command_line
     defaults = _policy_defaults(args.policy)
     training_objects = args.training_objects or defaults.get("training_objects") or "none"
     if isinstance(training_objects, list) and tuple(training_objects) in (SPLITS["train"], SPLITS["all"]):
@@ -327,7 +328,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``dexbench`` console script."""
+    argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
+    args.argv = argv
     from dexbench.objects import UnknownObjectError
     from dexbench_assets import AssetError
 

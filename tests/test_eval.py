@@ -58,7 +58,7 @@ def test_cli_eval_end_to_end(tmp_path, capsys):
                  "--max-steps", "10", "--collision", "convex_hull", "--out", str(out), "--quiet"]) == 0  # fmt: skip
     doc = load_result(out)
     assert doc["evaluation"]["seeds"] == [3] and doc["method"]["policy"] == "zero"
-    assert doc["evaluation"]["command"].startswith("dexbench ")
+    assert doc["evaluation"]["command"].startswith("dexbench eval --policy zero --objects cube dice ")
     assert main(["leaderboard", "validate", str(out)]) == 0
 
 
