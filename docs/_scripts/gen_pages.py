@@ -273,6 +273,9 @@ def gen_leaderboard() -> None:
         check=True, cwd=REPO, capture_output=True, text=True,
     )  # fmt: skip
     entries = leaderboard_entries()
+    rows = [[f"`{p.name}`", f"`{json.loads(p.read_text())['evaluation']['command']}`"]
+            for p in sorted((REPO / "leaderboard" / "entries").glob("*.json"))]  # fmt: skip
+    _write(OUT / "leaderboard_commands.md", _table(["entry", "command"], rows) if rows else "No entries yet.\n")
     methods = sorted({e["method"]["name"] for e in entries})
     if not entries:
         note = ("```{note}\nThere are no entries in `leaderboard/entries/` yet: the table below is empty. "
