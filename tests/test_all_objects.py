@@ -1,8 +1,11 @@
 """Every one of the 114 objects builds, resets, rests on the hand and steps without warnings.
 
-Uses ``collision="convex_hull"`` (seconds per object) so CI covers all 114; CoACD geometry is covered for
-a few objects in ``test_env.py`` and by ``dexbench assets prepare --split all``.
+Uses ``collision="convex_hull"`` (under a second per object: ~40 s for all 114) so CI covers every id; CoACD
+geometry would first need ``dexbench assets prepare --split all`` (~10 min on 2 cores). With those assets
+cached, ``DEXBENCH_TEST_COLLISION=coacd pytest tests/test_all_objects.py`` runs the same checks on CoACD.
 """
+
+import os
 
 import mujoco
 import numpy as np
@@ -12,6 +15,7 @@ from dexbench.envs.rotate import DexRotateEnv
 from dexbench.objects import ALL_OBJECTS
 
 pytestmark = pytest.mark.needs_meshes
+COLLISION = os.environ.get("DEXBENCH_TEST_COLLISION", "convex_hull")
 
 
 def _touches_hand(env) -> bool:
@@ -27,7 +31,7 @@ def _touches_hand(env) -> bool:
 
 @pytest.mark.parametrize("name", ALL_OBJECTS)
 def test_object_builds_resets_and_steps(name):
-    env = DexRotateEnv(name, collision="convex_hull")
+    env = DexRotateEnv(name, collision=COLLISION)
     obs, info = env.reset(seed=0)
     assert not info["dropped"], f"{name} fell off the hand while settling"
     assert _touches_hand(env), f"{name} is not resting on the hand after settling"
@@ -40,5 +44,6 @@ def test_object_builds_resets_and_steps(name):
     warnings = {mujoco.mjtWarning(i).name: w.number for i, w in enumerate(env.data.warning) if w.number}
     assert not warnings, f"{name}: MuJoCo warnings {warnings}"
     meta = env.object_model.asset_metadata
-    assert meta["hull_count"] == 1
+    assert meta["hull_count"] == 1 if COLLISION == "convex_hull" else meta["hull_count"] >= 1
+    assert max(meta["vertex_counts"]) <= 64
     assert env.model.nmeshvert > 0
