@@ -99,13 +99,15 @@ BUDGETS: dict[str, Budget] = {
         "short",
         {"oracle": _SHORT, "multitask": _SHORT.replace(total_env_steps=1_000_000, buffer_size=1_000_000),
          "geometry": _SHORT.replace(total_env_steps=1_000_000, buffer_size=1_000_000)},
-        description="hours on a CPU: 200k steps for an oracle (~30 min at ~120 steps/s), 1M for multi-task.",
+        description="hours on a CPU: 200k steps for an oracle (~30 min at the measured ~110 env steps/s per core "
+        "with these 3 x 256 networks), 1M for multi-task (~2.5 h).",
     ),  # fmt: skip
     "paper": Budget(
         "paper",
         {"oracle": _PAPER, "multitask": _PAPER.replace(total_env_steps=200_000_000),
          "geometry": _PAPER.replace(total_env_steps=200_000_000)},
         description="the paper's scale (50M steps per oracle, ~200M for multi-task): a many-core machine or a "
-        "cluster; at ~120 env steps/s per core, 50M steps are ~115 core-hours.",
+        "cluster; measured ~36 env steps/s per CPU core with these 4 x 768 networks, so ~390 core-hours per "
+        "oracle and ~1,500 for a multi-task run (a GPU for the updates cuts this).",
     ),  # fmt: skip
 }
