@@ -336,6 +336,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     try:
         return int(args.func(args) or 0)
+    except BrokenPipeError:  # e.g. `dexbench assets list | head`: the reader left; not an error of ours
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except (AssetError, UnknownObjectError, ValueError, FileNotFoundError) as err:
         print(f"dexbench: error: {err}", file=sys.stderr)
         return 2
