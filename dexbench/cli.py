@@ -201,7 +201,9 @@ def _cmd_train(args: argparse.Namespace) -> int:
                    f"{args.budget}-s{args.seed}")  # fmt: skip
     model = train(variant, run_dir, objects=objects, config=config, seed=args.seed, encoder=args.encoder,
                   finetune=args.finetune, resume=args.resume, budget=args.budget)  # fmt: skip
-    print(f"saved {model}\nevaluate with:\n  {eval_command(run_dir, 'test' if variant != 'oracle' else '', None if variant != 'oracle' else objects)}")  # noqa: E501
+    # An oracle is evaluated on its own object; multi-task policies on the held-out split.
+    command = eval_command(run_dir, "test", objects if variant == "oracle" else None)
+    print(f"saved {model}\nevaluate with:\n  {command}")
     return 0
 
 
