@@ -72,11 +72,13 @@ def _library_versions() -> dict[str, str]:
 
     versions = {"mujoco": mujoco.__version__, "gymnasium": gymnasium.__version__, "python": platform.python_version(),
                 "numpy": np.__version__}  # fmt: skip
-    for module, key in (("stable_baselines3", "stable_baselines3"), ("torch", "torch")):
-        import sys
+    from importlib.metadata import PackageNotFoundError, version
 
-        if module in sys.modules:
-            versions[key] = str(sys.modules[module].__version__)
+    for dist, key in (("stable-baselines3", "stable_baselines3"), ("torch", "torch")):
+        try:  # installed versions, read without importing (workers may be the only importers)
+            versions[key] = version(dist)
+        except PackageNotFoundError:
+            pass
     return versions
 
 
