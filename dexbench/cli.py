@@ -96,9 +96,12 @@ def _policy_defaults(policy: str) -> dict:
         return {"name": re.sub(r"[^A-Za-z0-9 ._+()-]", "-", policy)[:80], "algorithm": policy}
     side_path = path.with_name(SIDECAR)
     side = json.loads(side_path.read_text()) if side_path.is_file() else {}
+    run = path.with_name("run.json")  # a baseline's run record: its hyperparameters
+    hyper = json.loads(run.read_text()) if run.is_file() else {}
     name = re.sub(r"[^A-Za-z0-9._+()-]", "-", path.parent.name or path.stem).strip("-.") or "sb3-model"
     return {"name": name[:80], "algorithm": "ddpg+her" if side else "sb3",
-            "training_env_steps": side.get("training_env_steps"), "training_objects": side.get("training_objects")}
+            "training_env_steps": side.get("training_env_steps"), "training_objects": side.get("training_objects"),
+            "hyperparameters": {k: hyper[k] for k in ("variant", "budget", "seed", "config", "finetune") if k in hyper}}
 
 
 def _cmd_eval(args: argparse.Namespace) -> int:
@@ -124,7 +127,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     doc = build_result(
         per_object, settings, split=split, policy=args.policy, method_name=args.method_name or defaults["name"],
         algorithm=args.algorithm or defaults["algorithm"], training_objects=training_objects,
-        hyperparameters=json.loads(args.hyperparameters),
+        hyperparameters=json.loads(args.hyperparameters) if args.hyperparameters else defaults.get("hyperparameters"),
         training_env_steps=args.training_env_steps if args.training_env_steps is not None
         else defaults.get("training_env_steps") or 0,
         compute_notes=args.compute_notes, command=command,
@@ -274,7 +277,8 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--training-objects", help="none | train | test | all (default: a baseline's own record)")
     ev.add_argument("--training-env-steps", type=int, help="declared training budget in env steps (default: a "
                     "baseline's own record, else 0)")  # fmt: skip
-    ev.add_argument("--hyperparameters", default="{}", help="JSON object of the method's hyperparameters")
+    ev.add_argument("--hyperparameters", help="JSON object of the method's hyperparameters (default: a baseline's "
+                    "run.json)")  # fmt: skip
     ev.add_argument("--compute-notes", help="free text on the compute used")
     ev.add_argument("--command-line", help=argparse.SUPPRESS)
     ev.add_argument("--quiet", action="store_true", help="no progress bar")
