@@ -77,7 +77,7 @@ class Budget:
 
 
 _SMOKE = TrainConfig(
-    total_env_steps=600, hidden=(64, 64), batch_size=64, buffer_size=10_000, steps_per_cycle=50,
+    total_env_steps=2000, hidden=(64, 64), batch_size=64, buffer_size=10_000, steps_per_cycle=50,
     updates_per_cycle=4, learning_starts=100, collision="convex_hull", num_points=32,
 )  # fmt: skip
 _SHORT = TrainConfig(
@@ -89,10 +89,10 @@ _PAPER = TrainConfig(total_env_steps=50_000_000, envs_per_object=2, checkpoint_e
 BUDGETS: dict[str, Budget] = {
     "smoke": Budget(
         "smoke",
-        {"oracle": _SMOKE, "multitask": _SMOKE.replace(total_env_steps=900),
-         "geometry": _SMOKE.replace(total_env_steps=900)},
+        {"oracle": _SMOKE, "multitask": _SMOKE.replace(total_env_steps=3000),
+         "geometry": _SMOKE.replace(total_env_steps=3000)},
         multitask_objects=("cube", "mug", "dice"),
-        description="CI: a few hundred steps per variant on small nets, convex-hull collision, 3 objects for "
+        description="CI: a few thousand steps per variant on small nets, convex-hull collision, 3 objects for "
         "the multi-task variants; proves the pipeline (train, save, load, evaluate), not learning.",
     ),  # fmt: skip
     "short": Budget(

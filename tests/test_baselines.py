@@ -184,7 +184,7 @@ def test_smoke_oracle_multitask_geometry_end_to_end(tmp_path):
     doc = _eval(tmp_path, oracle)
     assert doc["results"][0]["seeds"][0]["episodes"] == 1
     assert doc["method"]["hyperparameters"]["config"]["hidden"] == [64, 64]  # from the run's run.json
-    assert doc["compute"]["training_env_steps"] == 600 and doc["method"]["training_objects"] == ["cube"]
+    assert doc["compute"]["training_env_steps"] == 2000 and doc["method"]["training_objects"] == ["cube"]
 
     multi = tmp_path / "multitask"
     assert main(["train", "multitask", "--budget", "smoke", "--objects", "cube", "dice", "--run-dir", str(multi)]) == 0
