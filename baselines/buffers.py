@@ -21,6 +21,7 @@ from dexbench.objects import ALL_OBJECTS
 from dexbench.wrappers.point_cloud import PointPool, build_pool, rotate_batch
 
 CLOUD_KEYS = ("point_cloud", "goal_point_cloud")
+OBJECT_INDEX = {name: i for i, name in enumerate(ALL_OBJECTS)}
 
 
 class CompactCloudHerReplayBuffer(HerReplayBuffer):
@@ -71,7 +72,7 @@ class CompactCloudHerReplayBuffer(HerReplayBuffer):
         return self._pools[index]
 
     def add(self, obs, next_obs, action, reward, done, infos) -> None:  # noqa: D102
-        self.object_index[self.pos] = [ALL_OBJECTS.index(info["object"]) for info in infos]
+        self.object_index[self.pos] = [OBJECT_INDEX[info["object"]] for info in infos]
         super().add(obs, next_obs, action, reward, done, infos)
 
     def _get_real_samples(self, batch_indices, env_indices, env=None):

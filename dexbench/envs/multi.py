@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from typing import Any, Literal
 
 import numpy as np
 
-from dexbench.envs.config import CollisionMode, RewardType, RotateConfig
 from dexbench.envs.rotate import DexRotateEnv
 from dexbench.objects import get_object, objects_of
 
@@ -25,7 +24,8 @@ class DexRotateMultiEnv(DexRotateEnv):
         objects: a split name (``"train"``, ``"test"``, ``"all"``) or a list of object names.
         object_sampling: ``"uniform"`` (drawn with the env's seeded RNG) or ``"round_robin"`` (the list's
             order, restarting at the first object whenever ``reset`` gets a seed).
-        collision, reward_type, config, render_mode, width, height: as :class:`DexRotateEnv`.
+        **env_kwargs: ``collision``, ``reward_type``, ``config``, ``render_mode``, ``width``, ``height`` as
+            :class:`DexRotateEnv`.
 
     ``reset(options={"object": name})`` picks the object of that episode.
     """
@@ -34,27 +34,19 @@ class DexRotateMultiEnv(DexRotateEnv):
         self,
         objects: str | Sequence[str] = "train",
         object_sampling: ObjectSampling = "uniform",
-        collision: CollisionMode = "coacd",
-        reward_type: RewardType = "sparse",
-        config: RotateConfig | Mapping[str, Any] | None = None,
-        render_mode: str | None = None,
-        width: int = 256,
-        height: int = 256,
+        **env_kwargs: Any,
     ) -> None:
         if object_sampling not in SAMPLINGS:
             raise ValueError(f"object_sampling must be one of {SAMPLINGS}, got {object_sampling!r}")
-        names = objects_of(objects if isinstance(objects, str) else list(objects))
+        objects = objects if isinstance(objects, str) else list(objects)
+        names = objects_of(objects)
         if not names:
             raise ValueError("objects must name at least one object")
         self.objects: tuple[str, ...] = names
         self.object_sampling = object_sampling
         self._next_index = 0
-        super().__init__(names[0], collision, reward_type, config, render_mode, width, height)
-        self._init_kwargs = dict(
-            objects=objects if isinstance(objects, str) else list(objects), object_sampling=object_sampling,
-            collision=collision, reward_type=reward_type, config=config, render_mode=render_mode,
-            width=width, height=height,
-        )  # fmt: skip
+        super().__init__(names[0], **env_kwargs)
+        self._init_kwargs = dict(objects=objects, object_sampling=object_sampling, **env_kwargs)
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None

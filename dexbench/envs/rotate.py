@@ -209,11 +209,11 @@ class DexRotateEnv(gym.Env):
 
     def _get_obs(self) -> dict[str, np.ndarray]:
         d = self.data
-        quat = d.qpos[self._obj_q][3:]
         observation = np.concatenate(
             (d.qpos[self._hand_q], d.qvel[self._hand_v], d.qpos[self._obj_q], d.qvel[self._obj_v])
         )
-        return {"observation": observation, "achieved_goal": quat.copy(), "desired_goal": self._goal.copy()}
+        quat = observation[51:55].copy()  # the object quaternion, already gathered above
+        return {"observation": observation, "achieved_goal": quat, "desired_goal": self._goal.copy()}
 
     def _info(self, obs: dict[str, np.ndarray]) -> dict[str, Any]:
         angle = quat_angle_scalar(obs["achieved_goal"], obs["desired_goal"])

@@ -93,7 +93,7 @@ def evaluate_unit(policy_spec: str, object_name: str, seed: int, settings: EvalS
     """Run ``settings.episodes`` episodes of one object under one seed; raw counts and final errors."""
     env = make_eval_env(object_name, settings)
     policy = load_policy_factory(policy_spec)(env.observation_space, env.action_space, policy_seed(seed, object_name))
-    successes = successes_any = drops = steps = 0
+    successes = successes_any = drops = 0
     final_errors = []
     for episode in range(settings.episodes):
         obs, info = env.reset(seed=episode_seed(seed, episode))
@@ -101,7 +101,6 @@ def evaluate_unit(policy_spec: str, object_name: str, seed: int, settings: EvalS
         any_success = dropped = False
         for _ in range(settings.max_steps):
             obs, _, terminated, truncated, info = env.step(policy.act(obs))
-            steps += 1
             any_success |= bool(info["is_success"])
             dropped |= bool(info["dropped"])
             if terminated or truncated:
@@ -118,7 +117,6 @@ def evaluate_unit(policy_spec: str, object_name: str, seed: int, settings: EvalS
         "successes": successes,
         "successes_any_step": successes_any,
         "drops": drops,
-        "steps": steps,
         "final_rotation_error": final_errors,
     }
 
@@ -179,7 +177,7 @@ def evaluate(
 
 
 def _strip(unit: dict[str, Any]) -> dict[str, Any]:
-    return {k: v for k, v in unit.items() if k not in ("object", "steps")}
+    return {k: v for k, v in unit.items() if k != "object"}
 
 
 def score_matrix(per_object: list[dict[str, Any]], key: str = "successes") -> np.ndarray:

@@ -6,7 +6,7 @@ import re
 from pathlib import Path
 from typing import Any
 
-from dexbench.eval.results import comparable, load_result, validate_result, write_json_atomic
+from dexbench.eval.results import comparable, load_result, write_json_atomic
 
 #: The leaderboard folder, relative to the working directory (the repository root); entries in ``entries/``.
 DEFAULT_ROOT = Path("leaderboard")
@@ -40,7 +40,7 @@ def submit(path: str | Path, entries_dir: Path | None = None) -> Path:
     for other_path, other in _entries(entries_dir) if entries_dir.is_dir() else []:
         if comparable(other)["results"] == comparable(doc)["results"] and other["method"] == doc["method"]:
             raise FileExistsError(f"{path} duplicates the existing entry {other_path}")
-    write_json_atomic(target, validate_result(doc, str(path)))
+    write_json_atomic(target, doc)  # load_result validated it
     return target
 
 
