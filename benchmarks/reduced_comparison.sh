@@ -3,7 +3,8 @@
 # multi-task DDPG+HER on a few training objects of the easy goal range, evaluated on those training objects and on
 # held-out objects with the evaluation protocol. One command; results in $OUT (default runs/reduced).
 #
-#   benchmarks/reduced_comparison.sh            # ~2-2.5 h on this 2-core machine, one core busy (see docs/baselines.md)
+#   benchmarks/reduced_comparison.sh            # sequential: ~2-2.5 h on this 2-core machine, one core busy
+#   PARALLEL=1 benchmarks/reduced_comparison.sh # multitask beside encoder->geometry: both cores, shorter wall
 #
 # Env: STEPS (env steps per policy, default 200000), OBJECTS (training objects), HELDOUT (held-out objects),
 # ENCODER_SAMPLES (PointNet pre-training samples per epoch, default 8500; the original: 100000).
@@ -14,16 +15,31 @@ STEPS="${STEPS:-200000}"
 OBJECTS="${OBJECTS:-cube mug banana apple}"
 HELDOUT="${HELDOUT:-dice bowl}"
 ENCODER_SAMPLES="${ENCODER_SAMPLES:-8500}"
+PARALLEL="${PARALLEL:-0}"
 mkdir -p "$OUT/results"
 # shellcheck disable=SC2086  # object lists are word lists on purpose
-{
-dexbench train encoder --out "$OUT/encoder" --samples-per-epoch "$ENCODER_SAMPLES" --threads 1
-dexbench train multitask --budget short --easy --objects $OBJECTS --total-env-steps "$STEPS" \
-    --run-dir "$OUT/multitask" --no-progress
-dexbench train geometry --budget short --easy --objects $OBJECTS --total-env-steps "$STEPS" \
-    --encoder "$OUT/encoder/encoder.pt" --run-dir "$OUT/geometry" --no-progress
+multitask() {
+    dexbench train multitask --budget short --easy --objects $OBJECTS --total-env-steps "$STEPS" \
+        --run-dir "$OUT/multitask" --no-progress
+}
+geometry() {
+    dexbench train encoder --out "$OUT/encoder" --samples-per-epoch "$ENCODER_SAMPLES" --threads 1
+    dexbench train geometry --budget short --easy --objects $OBJECTS --total-env-steps "$STEPS" \
+        --encoder "$OUT/encoder/encoder.pt" --run-dir "$OUT/geometry" --no-progress
+}
+start=$(date +%s)
+if [ "$PARALLEL" = 1 ]; then
+    multitask > "$OUT/multitask.log" 2>&1 &
+    mt=$!
+    geometry
+    wait "$mt"
+else
+    multitask
+    geometry
+fi
+# shellcheck disable=SC2086
 for method in multitask geometry; do
     dexbench eval --policy "$OUT/$method/model.zip" --objects $OBJECTS --out "$OUT/results/$method-train.json"
     dexbench eval --policy "$OUT/$method/model.zip" --objects $HELDOUT --out "$OUT/results/$method-heldout.json"
 done
-}
+echo "reduced comparison: $(( $(date +%s) - start )) s wall (PARALLEL=$PARALLEL)"
