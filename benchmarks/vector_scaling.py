@@ -4,10 +4,12 @@ Run: ``python -m benchmarks.vector_scaling`` (defaults: the ``Train`` objects of
 convex-hull collision, N = 2, 8, 32, 128, T = 1, 2, one 100-step episode per configuration, random actions
 uniform in [-1, 1]). Prints a table; ``--out`` also writes it as JSON.
 
-Objects. Step cost differs up to 3x between objects, so every figure compares like with like: sub-env ``i``
-of a configuration runs object ``i mod K`` of the split (the assignment of ``dexbench.make_vec``), and its
-baseline is one ``gymnasium.make`` env running one episode of each of the same objects in a loop (measured
-once per object, before and after the vector runs, averaged: load drift on a shared machine cancels).
+Same work. Step cost differs up to 3x between objects and with the state an episode reaches, so every
+figure compares identical simulations: sub-env ``i`` runs object ``k = i mod K`` of the split, seeded ``k``,
+with the random actions of ``default_rng(k)``, exactly as its baseline (one ``gymnasium.make`` env of object
+``k``, seeded ``k``, the same actions), so it computes the same trajectory bit for bit (checked: the table says
+``same work: yes`` only if every sub-env's last observation equals its baseline's). The baseline is measured
+once per object before and once after the vector runs and averaged, so load drift on a shared machine cancels.
 
 Columns:
 
@@ -93,53 +95,60 @@ def rss_mb() -> float:
     return float("nan")
 
 
-def run_episodes(env: Any, shape: tuple[int, ...], episodes: int, steps: int, rng: np.random.Generator,
-                 timer: BatchStepTimer) -> Timing:  # fmt: skip
-    """``episodes`` x (reset + ``steps`` random-action steps), timed."""
+def episode_actions(k: int, args: argparse.Namespace) -> np.ndarray:
+    """Object ``k``'s random actions (episodes, steps, 20), uniform in [-1, 1] from ``default_rng(k)``."""
+    return np.random.default_rng(k).uniform(-1.0, 1.0, (args.episodes, args.episode_steps, 20))
+
+
+def run_episodes(env: Any, actions: np.ndarray, timer: BatchStepTimer) -> tuple[Timing, np.ndarray]:
+    """Per episode: a timed reset, then the timed steps of ``actions[episode]``; returns the last observation."""
     out = Timing()
-    for _ in range(episodes):
+    obs: Any = None
+    for episode in actions:
         wall, cpu = time.perf_counter(), time.process_time()
         env.reset()
         out.reset_s += time.perf_counter() - wall
         out.reset_cpu_s += time.process_time() - cpu
         out.resets += 1
-        actions = [rng.uniform(-1, 1, shape) for _ in range(steps)]
         inside, main = timer.seconds, time.thread_time()
         wall, cpu = time.perf_counter(), time.process_time()
-        for a in actions:
-            env.step(a)
+        for a in episode:
+            obs = env.step(a)[0]
         out.step_s += time.perf_counter() - wall
         out.step_cpu_s += time.process_time() - cpu
         out.extra["main_cpu_s"] = out.extra.get("main_cpu_s", 0.0) + time.thread_time() - main
         out.extra["batch_cpu_s"] = out.extra.get("batch_cpu_s", 0.0) + timer.seconds - inside
-        out.steps += steps
-    return out
+        out.steps += len(episode)
+    return out, obs["observation"]
 
 
-def baseline(names: list[str], args: argparse.Namespace, timer: BatchStepTimer) -> dict[str, Timing]:
-    """Per object: one ``gymnasium.make`` env, ``args.episodes`` episodes."""
+def baseline(names: list[str], args: argparse.Namespace, timer: BatchStepTimer) -> dict[str, tuple[Timing, np.ndarray]]:
+    """Per object ``k``: one ``gymnasium.make`` env seeded ``k``, its episodes; timing and last observation."""
     out = {}
     for k, name in enumerate(names):
         env = gym.make(dexbench.env_id(name), collision=args.collision)
         env.reset(seed=k)
-        out[name] = run_episodes(env, (20,), args.episodes, args.episode_steps, np.random.default_rng(k), timer)
+        out[name] = run_episodes(env, episode_actions(k, args), timer)
         env.close()
     return out
 
 
 def vector_run(names: list[str], nthread: int, clouds: bool, args: argparse.Namespace,
-               timer: BatchStepTimer) -> tuple[Timing, float]:  # fmt: skip
-    """One vector configuration: sub-env i on ``names[i]``; returns its timing and RSS growth."""
+               timer: BatchStepTimer) -> tuple[Timing, float, np.ndarray]:  # fmt: skip
+    """One vector configuration: sub-env i runs its baseline's object, seed and actions; timing, RSS, last obs."""
+    k = [i % len(set(names)) for i in range(len(names))]
     before = rss_mb()
     env: Any = DexRotateVectorEnv(len(names), object_name=names, collision=args.collision, nthread=nthread,
                                   max_episode_steps=None)  # fmt: skip
     if clouds:
         env = BatchedPointCloudObservation(env, num_points=128)
-    env.reset(seed=0)
+    env.reset(seed=k)
     grown = rss_mb() - before
-    timing = run_episodes(env, (len(names), 20), args.episodes, args.episode_steps, np.random.default_rng(0), timer)
+    per_object = {j: episode_actions(j, args) for j in set(k)}
+    actions = np.stack([per_object[j] for j in k], axis=2)  # (episodes, steps, N, 20)
+    timing, last = run_episodes(env, actions, timer)
     env.close()
-    return timing, grown
+    return timing, grown, last
 
 
 def row(label: str, n: int, t: int, timing: Timing, base: list[Timing], rss: float) -> dict[str, Any]:
@@ -170,14 +179,17 @@ def measure(args: argparse.Namespace) -> list[dict[str, Any]]:
     for n in args.num_envs:
         names = [split[i % len(split)] for i in range(n)]
         for t in args.threads:
-            runs.append((f"N={n} T={t}", n, t, names, *vector_run(names, t, False, args, timer)))
-            if n == 32:
-                runs.append((f"N={n} T={t} +clouds", n, t, names, *vector_run(names, t, True, args, timer)))
+            for clouds in (False, True) if n == 32 else (False,):
+                timing, rss, last = vector_run(names, t, clouds, args, timer)
+                same = all(np.array_equal(last[i], first[name][1]) for i, name in enumerate(names))
+                runs.append((f"N={n} T={t}" + (" +clouds" if clouds else ""), n, t, names, timing, rss, same))
     second = baseline(needed, args, timer)
-    rows = [{"config": "one env (mean of the objects)", "num_envs": 1, "nthread": 1,
-             "env_steps_per_s": 1 / np.mean([first[o].per_step() for o in needed]), "python_share": None}]  # fmt: skip
-    for label, n, t, names, timing, rss in runs:
-        rows.append(row(label, n, t, timing, [first[o] for o in names] + [second[o] for o in names], rss))
+    one_env = 1 / np.mean([first[o][0].per_step() for o in needed])
+    rows = [{"config": "one env (mean of the objects)", "num_envs": 1, "nthread": 1, "env_steps_per_s": one_env,
+             "python_share": None}]  # fmt: skip
+    for label, n, t, names, timing, rss, same in runs:
+        base = [first[o][0] for o in names] + [second[o][0] for o in names]
+        rows.append({**row(label, n, t, timing, base, rss), "same_work": same})
     plain = {r["config"]: r for r in rows}
     for r in rows:
         if r["config"].endswith("+clouds"):
@@ -189,7 +201,7 @@ def measure(args: argparse.Namespace) -> list[dict[str, Any]]:
 def print_table(rows: list[dict[str, Any]]) -> None:
     """The rows as a fixed-width table."""
     print(f"{'config':30} {'steps/s':>8} {'x one':>6} {'cpu x':>6} {'reset ms':>8} {'python':>7} {'clouds':>7}"
-          f" {'RSS MB':>7}")  # fmt: skip
+          f" {'RSS MB':>7} {'same work':>9}")  # fmt: skip
     for r in rows:
         if "x_baseline" not in r:
             print(f"{r['config']:30} {r['env_steps_per_s']:8.0f}")
@@ -197,7 +209,8 @@ def print_table(rows: list[dict[str, Any]]) -> None:
         py = f"{r['python_share']:.1%}" if r["python_share"] is not None else "-"
         cloud = f"{r['cloud_cost_cpu']:.1%}" if "cloud_cost_cpu" in r else "-"
         print(f"{r['config']:30} {r['env_steps_per_s']:8.0f} {r['x_baseline']:6.2f} {r['cpu_x_baseline']:6.2f}"
-              f" {r['reset_ms_per_sub_env']:8.2f} {py:>7} {cloud:>7} {r['rss_mb']:7.1f}")  # fmt: skip
+              f" {r['reset_ms_per_sub_env']:8.2f} {py:>7} {cloud:>7} {r['rss_mb']:7.1f}"
+              f" {'yes' if r['same_work'] else 'NO':>9}")  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -207,7 +220,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--collision", default="convex_hull", choices=["convex_hull", "coacd"])
     parser.add_argument("--num-envs", type=int, nargs="+", default=[2, 8, 32, 128])
     parser.add_argument("--threads", type=int, nargs="+", default=[1, 2])
-    parser.add_argument("--episodes", type=int, default=1, help="episodes per configuration and object")
+    parser.add_argument("--episodes", type=int, default=3, help="episodes per configuration and object")
     parser.add_argument("--episode-steps", type=int, default=100)
     parser.add_argument("--out", type=Path, default=None, help="also write the rows as JSON here")
     args = parser.parse_args(argv)

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import os
+import threading
+import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
@@ -189,6 +191,7 @@ class DexRotateVectorEnv(VectorEnv):
         one_object = self._fixed is not None and len(set(self._fixed)) == 1
         self._sim_pool = SimPool(self.num_envs, self.nthread if one_object else 1, keep_idle=pool.KEEP_IDLE)
         self._executor = ThreadPoolExecutor(self.nthread - 1, "dexbench-vec") if self.nthread > 1 else None
+        self._unit_seconds: dict[str, float] = {}  # measured seconds per substep row, per object (scheduling)
 
     def _items(self, resetting: np.ndarray, stepping: np.ndarray) -> list[WorkItem]:
         """Per object in use: its sub-envs to reset and to step."""
@@ -205,31 +208,54 @@ class DexRotateVectorEnv(VectorEnv):
     def _run(self, items: list[WorkItem]) -> None:
         """Run the work items: one object on this thread (its batch's pool), several spread over lanes.
 
-        Objects go to ``nthread`` lanes, largest first onto the lightest lane; lane 0 runs on this thread.
-        Waits for every lane before raising the first error, so no batch is still in use afterwards.
+        Several objects: ``nthread`` lanes (this thread is lane 0) take items from one queue, the costliest
+        first (longest-processing-time order, by each object's measured seconds per substep row), so a lane
+        that finishes early takes the next item and the lanes end together. Which lane runs an item does not
+        change its result. Waits for every lane before raising the first error, so no batch is still in use.
         """
         if len(items) <= 1 or self._executor is None:
             for item in items:
                 self._work(item, self._map_lanes)
             return
-        lanes = _partition(items, self.nthread, self.config.settle_steps)
-        futures = [self._executor.submit(self._work_lane, lane) for lane in lanes[1:]]
+        queue = iter(sorted(items, key=self._cost, reverse=True))
+        lock = threading.Lock()
+
+        def lane() -> None:
+            while True:
+                with lock:
+                    item = next(queue, None)
+                if item is None:
+                    return
+                start = time.perf_counter()
+                self._work(item, in_turn)
+                self._learn_cost(item, time.perf_counter() - start)
+
+        futures = [self._executor.submit(lane) for _ in range(min(self.nthread, len(items)) - 1)]
         error: BaseException | None = None
-        try:
-            self._work_lane(lanes[0])
-        except BaseException as exc:  # noqa: BLE001  (re-raised below, after the other lanes)
-            error = exc
-        for future in futures:
+        for task in [lane, *(f.result for f in futures)]:
             try:
-                future.result()
-            except BaseException as exc:  # noqa: BLE001
+                task()
+            except BaseException as exc:  # noqa: BLE001  (re-raised below, after the other lanes)
                 error = error or exc
         if error is not None:
             raise error
 
-    def _work_lane(self, lane: list[WorkItem]) -> None:
-        for item in lane:
-            self._work(item, in_turn)
+    def _units(self, item: WorkItem) -> int:
+        """Substep rows an item runs: one per stepping row, ``settle_steps + 1`` per resetting row."""
+        _, reset, step = item
+        return step.size + (self.config.settle_steps + 1) * reset.size
+
+    def _cost(self, item: WorkItem) -> float:
+        """Estimated seconds of an item (objects not timed yet: the mean of those that are)."""
+        known = self._unit_seconds
+        unit = known.get(item[0]) or (sum(known.values()) / len(known) if known else 1.0)
+        return unit * self._units(item)
+
+    def _learn_cost(self, item: WorkItem, seconds: float) -> None:
+        """Fold an item's measured seconds into its object's seconds per unit (moving average)."""
+        unit = seconds / max(1, self._units(item))
+        old = self._unit_seconds.get(item[0])
+        self._unit_seconds[item[0]] = unit if old is None else 0.8 * old + 0.2 * unit
 
     def _work(self, item: WorkItem, mapper: Mapper) -> None:
         """Reset, then step, one object's sub-envs (on whichever thread runs the item)."""
@@ -466,15 +492,3 @@ class DexRotateVectorEnv(VectorEnv):
         for renderer in self._renderers.values():
             renderer.close()
         self._renderers.clear()
-
-
-def _partition(items: list[WorkItem], lanes: int, settle_steps: int) -> list[list[WorkItem]]:
-    """Spread items over ``lanes`` by estimated cost (steps + settle steps of resets), largest first."""
-    cost = [step.size + (settle_steps + 1) * reset.size for _, reset, step in items]
-    out: list[list[WorkItem]] = [[] for _ in range(lanes)]
-    load = [0] * lanes
-    for k in sorted(range(len(items)), key=lambda j: -cost[j]):
-        lane = load.index(min(load))
-        out[lane].append(items[k])
-        load[lane] += cost[k]
-    return out
