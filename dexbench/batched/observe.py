@@ -12,7 +12,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from dexbench.batched.pool import SimPool
+from dexbench.batched.pool import SimPool, copy_rows
 from dexbench.layout import OBS_DIM, OBS_LAYOUT
 
 #: Observation columns filled from each state slice (the single env concatenates them in this order).
@@ -55,9 +55,9 @@ def _gather_rows(pool: SimPool, groups: dict[str, np.ndarray], n: int) -> tuple[
     qpos, qvel, height = np.zeros((n, first.qpos.shape[1])), np.zeros((n, first.qvel.shape[1])), np.zeros(n)
     for name, rows in groups.items():
         ob = pool.batches[name]
-        qpos[rows] = ob.qpos[rows]
-        qvel[rows] = ob.qvel[rows]
-        height[rows] = ob.xipos[rows, ob.sim.layout.body, 2]
+        copy_rows(qpos, ob.qpos, rows)
+        copy_rows(qvel, ob.qvel, rows)
+        copy_rows(height, ob.xipos[:, ob.sim.layout.body, 2], rows)
     return qpos, qvel, height
 
 

@@ -58,6 +58,8 @@ class BatchedPointCloudObservation(VectorWrapper):
         self._rngs = [np.random.default_rng() for _ in range(self.num_envs)]
         self._pools: dict[str, PointPool] = {}
         self._last: dict[str, np.ndarray] = {}
+        self._goal_quats = np.full((self.num_envs, 4), np.nan)  # the goals _goal_rot_t holds (NaN: none yet)
+        self._goal_rot_t = np.empty((self.num_envs, 3, 3))
 
     @property
     def num_points(self) -> int:
@@ -102,7 +104,8 @@ class BatchedPointCloudObservation(VectorWrapper):
     def _with_clouds(self, obs: dict[str, np.ndarray], ids: np.ndarray) -> dict[str, np.ndarray]:
         """``obs`` with clouds: freshly drawn for ``ids``, the previous ones for the other sub-envs."""
         names = self.env.unwrapped.sub_env_objects
-        fresh = self._draw({k: v[ids] for k, v in obs.items()}, ids.tolist(), [names[i] for i in ids])
+        rows = obs if ids.size == self.num_envs else {k: v[ids] for k, v in obs.items()}
+        fresh = self._draw(rows, ids.tolist(), [names[i] for i in ids])
         out = dict(obs)
         for key, value in fresh.items():
             if key not in self._last:
@@ -113,23 +116,40 @@ class BatchedPointCloudObservation(VectorWrapper):
 
     def _draw(self, obs: dict[str, np.ndarray], ids: list[int], names: list[str]) -> dict[str, np.ndarray]:
         """Draw each listed sub-env's points from its pool and pose them (batched over the sub-envs)."""
-        k, n = len(ids), self.num_points
-        points, normals = np.empty((k, n, 3)), np.empty((k, n, 3))
+        k, n, with_normals = len(ids), self.num_points, self.settings.normals
+        points = np.empty((k, n, 3))
+        normals = np.empty((k, n, 3)) if with_normals else None
         for row, (i, name) in enumerate(zip(ids, names, strict=True)):
             pool = self.pool(name)
             idx = self._rngs[i].integers(0, len(pool.points), n)
-            points[row], normals[row] = pool.points[idx], pool.normals[idx]
-        out = {"point_cloud": self._pose(points, normals, obs["achieved_goal"])}
+            points[row] = pool.points.take(idx, axis=0)  # ndarray.take: a fraction of fancy indexing's cost
+            if normals is not None:
+                normals[row] = pool.normals.take(idx, axis=0)
+        out = {"point_cloud": self._pose(points, normals, _rotations_t(obs["achieved_goal"]))}
         if self.goal_cloud:
-            out["goal_point_cloud"] = self._pose(points, normals, obs["desired_goal"])
+            out["goal_point_cloud"] = self._pose(points, normals, self._goal_rotations_t(obs["desired_goal"], ids))
         return out
 
-    def _pose(self, points: np.ndarray, normals: np.ndarray, quats: np.ndarray) -> np.ndarray:
-        """Rotate (k, n, 3) points (and normals) by (k, 4) quaternions as the single wrapper does, batched."""
-        rot_t = np.empty((len(quats), 3, 3))
-        for row, quat in enumerate(quats):
-            rot_t[row] = quat_to_mat(quat / np.linalg.norm(quat)).T
+    def _goal_rotations_t(self, quats: np.ndarray, ids: list[int]) -> np.ndarray:
+        """:func:`_rotations_t` of the listed sub-envs' goals, recomputed only where a goal changed."""
+        changed = ~(self._goal_quats[ids] == quats).all(axis=1)
+        if changed.any():
+            rows = np.asarray(ids)[changed]
+            self._goal_rot_t[rows] = _rotations_t(quats[changed])
+            self._goal_quats[rows] = quats[changed]
+        return self._goal_rot_t[ids]
+
+    def _pose(self, points: np.ndarray, normals: np.ndarray | None, rot_t: np.ndarray) -> np.ndarray:
+        """Rotate (k, n, 3) points (and normals) by (k, 3, 3) transposed rotations, as the single wrapper."""
         posed = np.matmul(points, rot_t)
-        if not self.settings.normals:
+        if normals is None:
             return posed.astype(np.float32)
         return np.concatenate((posed, np.matmul(normals, rot_t)), axis=2).astype(np.float32)
+
+
+def _rotations_t(quats: np.ndarray) -> np.ndarray:
+    """Transposed rotation matrices (k, 3, 3) of (k, 4) quaternions, row by row as the single wrapper builds them."""
+    rot_t = np.empty((len(quats), 3, 3))
+    for row, quat in enumerate(quats):
+        rot_t[row] = quat_to_mat(quat / np.sqrt(quat.dot(quat))).T  # np.linalg.norm's arithmetic, without its checks
+    return rot_t

@@ -21,6 +21,18 @@ from dexbench.batched.sims import STATE_SPEC, ObjectSim
 #: Default number of idle object batches a :class:`SimPool` keeps for reuse.
 KEEP_IDLE = 8
 
+#: Groups of at most this many rows are copied row by row (an integer index costs ~0.3 us, a fancy one ~3 us).
+SMALL_GROUP = 4
+
+
+def copy_rows(dst: np.ndarray, src: np.ndarray, rows: np.ndarray) -> None:
+    """``dst[rows] = src[rows]`` (same values), row by row for small groups, with one fancy index otherwise."""
+    if rows.size > SMALL_GROUP:
+        dst[rows] = src[rows]
+        return
+    for row in rows.tolist():
+        dst[row] = src[row]
+
 
 @dataclass
 class ObjectBatch:

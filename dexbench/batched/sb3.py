@@ -122,8 +122,7 @@ def _split_infos(infos: dict[str, Any], num_envs: int) -> list[dict[str, Any]]:
     for key in INFO_KEYS:
         if key not in infos:
             continue
-        values, mask = infos[key], infos[f"_{key}"]
-        for i in np.flatnonzero(mask).tolist():
-            value = values[i]
-            out[i][key] = value.item() if isinstance(value, np.generic) else value
+        values = infos[key].tolist()  # numpy scalars -> Python bool/float, object entries as they are
+        for i in np.flatnonzero(infos[f"_{key}"]).tolist():
+            out[i][key] = values[i]
     return out

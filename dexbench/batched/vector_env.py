@@ -19,7 +19,7 @@ from gymnasium.vector.utils import batch_space
 from dexbench import scene
 from dexbench.batched import observe, pool
 from dexbench.batched.options import actions_of, objects_option, reset_mask_of, seeds_of
-from dexbench.batched.pool import SimPool
+from dexbench.batched.pool import SimPool, copy_rows
 from dexbench.batched.reset import Mapper, in_turn, reset_rows
 from dexbench.batched.sims import ObjectSim, load_object_sim
 from dexbench.envs.config import RewardType, RotateConfig
@@ -379,9 +379,7 @@ class DexRotateVectorEnv(VectorEnv):
             if every and rows.size == self.num_envs:
                 ob.ctrl[:] = ctrl
                 continue
-            if not every:
-                rows = rows[stepping[rows]]
-            ob.ctrl[rows] = ctrl[rows]
+            copy_rows(ob.ctrl, ctrl, rows if every else rows[stepping[rows]])
 
     def _reset_same_step(
         self, obs: dict[str, np.ndarray], final_info: dict[str, Any], done: np.ndarray
