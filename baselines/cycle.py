@@ -22,6 +22,7 @@ from stable_baselines3.common.utils import update_learning_rate
 from baselines.clouds import CloudPoser
 from baselines.configs import TrainConfig
 from baselines.episodes import EpisodeReplay, RewardFn, future_probability, sample_new_episodes
+from baselines.geometry_nets import POINT_FEATURE, StateCloudFeatures
 from dexbench.registration import MAX_EPISODE_STEPS
 
 
@@ -83,6 +84,7 @@ class CycleTrainer:
         update_learning_rate(model.critic.optimizer, model.critic_lr)
         #: Train-mode batch norm (the geometry ``paper`` network) needs each object's batch on its own.
         self.per_object_forward = poser is not None and config.encoder_bn_train and len(self.objects) > 1
+        self._one_encoder = False  # set per learn(): see _encode_once
 
     # ------------------------------------------------------------------------------------------ acting
     def _tensors(self, obs: dict[str, np.ndarray]) -> dict[str, th.Tensor]:
@@ -166,8 +168,9 @@ class CycleTrainer:
         zeros = th.zeros_like(rewards)
         actor_loss, critic_loss = th.zeros((), device=self.device), th.zeros((), device=self.device)
         for rows, weight in self._chunks(obj):
-            o = {k: v[rows] for k, v in obs.items()}
-            target = model.target_q(rewards[rows], zeros[rows], {k: v[rows] for k, v in nxt.items()})
+            o, n = {k: v[rows] for k, v in obs.items()}, {k: v[rows] for k, v in nxt.items()}
+            self._encode_once(o, n)
+            target = model.target_q(rewards[rows], zeros[rows], n)
             current = model.critic(o, actions[rows])[0]
             critic_loss = critic_loss + weight * (target - current).pow(2).mean()
             actor_loss = actor_loss + weight * model.actor_loss(o)
@@ -180,12 +183,39 @@ class CycleTrainer:
         model.critic.optimizer.step()
         return float(actor_loss.detach()), float(critic_loss.detach())
 
+    def _encode_once(self, obs: dict[str, th.Tensor], nxt: dict[str, th.Tensor]) -> None:
+        """Frozen PointNet: one pass per batch (the original runs five copies of it on two batches).
+
+        The four networks hold copies of one frozen encoder (checked: the actor's and the critic's weights are
+        equal; the targets' stay equal to each other under polyak), so a pass depends only on its batch
+        (train-mode batch norm: the batch's statistics). The actor's copy encodes ``obs`` (its running
+        statistics, which acting in eval mode reads, update as in the original: once per batch) and the target
+        actor's copy encodes ``nxt``; the critics and the actor loss reuse those features. No effect with
+        ``--finetune`` or with frozen copies that differ.
+        """
+        if not self._one_encoder:
+            return
+        actor, target = self.model.actor.features, self.model.actor_target.features
+        with th.no_grad():
+            obs[POINT_FEATURE] = actor.pointnet(obs["point_cloud"], obs["goal_point_cloud"])
+            nxt[POINT_FEATURE] = target.pointnet(nxt["point_cloud"], nxt["goal_point_cloud"])
+
     def _set_train(self, mode: bool) -> None:
         for net in (self.model.actor, self.model.actor_target, self.model.critic, self.model.critic_target):
             net.set_training_mode(mode)
 
+    def _copies_of_one_encoder(self) -> bool:
+        """The ``paper`` geometry network, its PointNet frozen, the actor's and critic's copies equal."""
+        actor, critic = (getattr(net, "features", None) for net in (self.model.actor, self.model.critic))
+        if self.poser is None or not isinstance(actor, StateCloudFeatures) or not actor.freeze:
+            return False
+        nets = (actor.pointnet, critic.pointnet)
+        pairs = zip(nets[0].parameters(), nets[1].parameters(), strict=True)
+        return all(th.equal(a, b) for a, b in pairs)
+
     def learn(self) -> tuple[float, float]:
         """``updates_per_cycle`` updates (mean losses), then one polyak update of the targets."""
+        self._one_encoder = self._copies_of_one_encoder()
         self._set_train(True)
         losses = [self.update() for _ in range(self.updates)]
         self._set_train(False)

@@ -22,6 +22,8 @@ from baselines.extractors import STATE_KEYS
 from baselines.pointnet import FEATURE_DIM, PointNetEncoder
 
 CLOUD_KEYS = ("point_cloud", "goal_point_cloud")
+#: Optional observation key: the frozen PointNet's feature of the clouds, computed once per batch by the trainer.
+POINT_FEATURE = "point_feature"
 
 
 def mlp(sizes: list[int]) -> nn.Sequential:
@@ -53,8 +55,11 @@ class StateCloudFeatures(nn.Module):
             self.pointnet.eval()
         return self
 
-    def forward(self, obs: dict[str, th.Tensor]) -> th.Tensor:  # noqa: D102
-        if self.freeze:
+    def forward(self, obs: dict[str, th.Tensor]) -> th.Tensor:
+        """Features of ``obs``; a frozen PointNet's pass is taken from ``obs[POINT_FEATURE]`` when given."""
+        if self.freeze and POINT_FEATURE in obs:
+            points = obs[POINT_FEATURE]
+        elif self.freeze:
             with th.no_grad():
                 points = self.pointnet(obs["point_cloud"], obs["goal_point_cloud"])
         else:

@@ -290,6 +290,31 @@ def test_geometry_paper_network_matches_the_original():
     tr.env.close()
 
 
+def test_frozen_encoder_runs_once_per_batch_with_the_original_result():
+    """Two frozen-PointNet passes per batch give what five copies give (same losses, weights, actor BN stats)."""
+    runs = []
+    for shared in (True, False):
+        tr = _trainer("geometry", ("cube", "dice"))
+        calls = []
+        nets = tr.model.policy.pointnets()
+        for net in nets:
+            net.load_state_dict(nets[0].state_dict())  # as load_encoder_into does: one encoder, four copies
+            net.register_forward_hook(lambda *_, calls=calls: calls.append(1))
+        if not shared:
+            tr._encode_once = lambda obs, nxt: None
+        stats = tr.cycle()
+        bn = tr.model.policy.actor.features.pointnet.net[1]
+        weights = [p.detach().clone() for p in tr.model.actor.parameters()]
+        runs.append((stats.actor_loss, stats.critic_loss, weights, bn.running_mean.clone(), len(calls)))
+        updates = tr.updates
+        tr.env.close()
+    (a1, c1, w1, bn1, n1), (a2, c2, w2, bn2, n2) = runs
+    assert (a1, c1) == (a2, c2) and th.equal(bn1, bn2)
+    assert all(th.equal(x, y) for x, y in zip(w1, w2, strict=True))
+    chunks = 2 * updates  # one batch per object per update (train-mode batch norm)
+    assert n1 - 2 * chunks == n2 - 5 * chunks > 0  # the same acting passes; 2 passes per batch against 5
+
+
 def test_geometry_clean_variant_keeps_batch_norm_fixed():
     tr = _trainer("geometry", ("cube",), critic_outputs=1, encoder_bn_train=False)
     bn = tr.model.policy.critic.features.pointnet.net[1]
