@@ -1,7 +1,8 @@
 """Batched vector env throughput vs one ``DexRotateEnv`` in a loop over the same objects, in one run.
 
 Run: ``python -m benchmarks.vector_scaling`` (defaults: the ``Train`` objects of ``DexRotate-Train-v*`` with
-convex-hull collision, N = 2, 8, 32, 128, T = 1, 2, one 100-step episode per configuration, random actions
+convex-hull collision, N = 2, 8, 32, 128, T = 1, 2, one 100-step episode per configuration, 5 repeats of the whole
+measurement (the table gives medians and ranges), random actions
 uniform in [-1, 1]). Prints a table; ``--out`` also writes it as JSON.
 
 Same work. Step cost differs up to 3x between objects and with the state an episode reaches, so every
@@ -17,6 +18,8 @@ Columns:
 - ``x one``: over the baseline on the same objects (wall time); ``cpu x``: the same on process CPU time
   (user + system, all threads): other processes' load does not inflate it, so for T=1 it is the figure that
   holds on a busy machine, and for T>1 it shows the cost of threading;
+- ``x loop``: over the configuration's N single envs stepped in turn (``SyncVectorEnv``'s loop: the same work
+  and the same interleaving of objects, hence the same cache misses), wall time;
 - ``reset ms``: wall time of the batched reset per sub-env;
 - ``python``: at T=1, the main thread's CPU time in ``step`` outside ``Batch.step`` over the time inside it
   (``mujoco.batch.Batch.step`` is timed by a wrapper this script installs);
@@ -133,6 +136,40 @@ def baseline(names: list[str], args: argparse.Namespace, timer: BatchStepTimer) 
     return out
 
 
+class EnvLoop:
+    """N ``gymnasium.make`` envs stepped in turn (what ``SyncVectorEnv`` does), with ``run_episodes``' interface."""
+
+    def __init__(self, names: list[str], seeds: list[int], collision: str) -> None:
+        self.envs = [gym.make(dexbench.env_id(name), collision=collision) for name in names]
+        for env, seed in zip(self.envs, seeds, strict=True):
+            env.reset(seed=seed)
+
+    def reset(self) -> None:
+        """Reset every env (continuing its RNG)."""
+        for env in self.envs:
+            env.reset()
+
+    def step(self, actions: np.ndarray) -> tuple[dict[str, np.ndarray]]:
+        """Step env i with ``actions[i]``; the stacked observations."""
+        obs = [env.step(a)[0]["observation"] for env, a in zip(self.envs, actions, strict=True)]
+        return ({"observation": np.stack(obs)},)
+
+    def close(self) -> None:
+        """Close every env."""
+        for env in self.envs:
+            env.close()
+
+
+def loop_run(names: list[str], args: argparse.Namespace, timer: BatchStepTimer) -> tuple[Timing, np.ndarray]:
+    """The N single envs of a configuration stepped in turn, on the same objects, seeds and actions."""
+    k = [i % len(set(names)) for i in range(len(names))]
+    loop = EnvLoop(names, k, args.collision)
+    per_object = {j: episode_actions(j, args) for j in set(k)}
+    timing, last = run_episodes(loop, np.stack([per_object[j] for j in k], axis=2), timer)
+    loop.close()
+    return timing, last
+
+
 def vector_run(names: list[str], nthread: int, clouds: bool, args: argparse.Namespace,
                timer: BatchStepTimer) -> tuple[Timing, float, np.ndarray]:  # fmt: skip
     """One vector configuration: sub-env i runs its baseline's object, seed and actions; timing, RSS, last obs."""
@@ -175,9 +212,10 @@ def measure(args: argparse.Namespace) -> list[dict[str, Any]]:
     for name in needed:
         object_model(name, args.collision)  # compile first: compiling is not what is measured
     first = baseline(needed, args, timer)
-    runs = []
+    runs, loops = [], {}
     for n in args.num_envs:
         names = [split[i % len(split)] for i in range(n)]
+        loops[n] = loop_run(names, args, timer)[0]
         for t in args.threads:
             for clouds in (False, True) if n == 32 else (False,):
                 timing, rss, last = vector_run(names, t, clouds, args, timer)
@@ -189,7 +227,8 @@ def measure(args: argparse.Namespace) -> list[dict[str, Any]]:
              "python_share": None}]  # fmt: skip
     for label, n, t, names, timing, rss, same in runs:
         base = [first[o][0] for o in names] + [second[o][0] for o in names]
-        rows.append({**row(label, n, t, timing, base, rss), "same_work": same})
+        loop_x = loops[n].per_step() / (timing.per_step() / n) / n
+        rows.append({**row(label, n, t, timing, base, rss), "same_work": same, "x_env_loop": loop_x})
     plain = {r["config"]: r for r in rows}
     for r in rows:
         if r["config"].endswith("+clouds"):
@@ -198,9 +237,30 @@ def measure(args: argparse.Namespace) -> list[dict[str, Any]]:
     return rows
 
 
+#: Row fields summarised over repeats (median, with the min-max range for the ratios).
+RATIOS = ("x_baseline", "cpu_x_baseline", "x_env_loop", "cloud_cost_cpu")
+
+
+def summarise(repeats: list[list[dict[str, Any]]]) -> list[dict[str, Any]]:
+    """Per configuration: the median of every numeric field over the repeats, ``<field>_range`` for the ratios."""
+    out = []
+    for rows in zip(*repeats, strict=True):
+        merged: dict[str, Any] = dict(rows[0])
+        for key, value in rows[0].items():
+            if isinstance(value, float):
+                values = [r[key] for r in rows]
+                merged[key] = float(np.median(values))
+                if key in RATIOS:
+                    merged[f"{key}_range"] = (min(values), max(values))
+        merged["same_work"] = all(r.get("same_work", True) for r in rows)
+        out.append(merged)
+    return out
+
+
 def print_table(rows: list[dict[str, Any]]) -> None:
     """The rows as a fixed-width table."""
-    print(f"{'config':30} {'steps/s':>8} {'x one':>6} {'cpu x':>6} {'reset ms':>8} {'python':>7} {'clouds':>7}"
+    print(f"{'config':30} {'steps/s':>8} {'x one':>6} {'cpu x':>6} {'x loop':>6} {'reset ms':>8} {'python':>7}"
+          f" {'clouds':>7}"
           f" {'RSS MB':>7} {'same work':>9}")  # fmt: skip
     for r in rows:
         if "x_baseline" not in r:
@@ -209,7 +269,7 @@ def print_table(rows: list[dict[str, Any]]) -> None:
         py = f"{r['python_share']:.1%}" if r["python_share"] is not None else "-"
         cloud = f"{r['cloud_cost_cpu']:.1%}" if "cloud_cost_cpu" in r else "-"
         print(f"{r['config']:30} {r['env_steps_per_s']:8.0f} {r['x_baseline']:6.2f} {r['cpu_x_baseline']:6.2f}"
-              f" {r['reset_ms_per_sub_env']:8.2f} {py:>7} {cloud:>7} {r['rss_mb']:7.1f}"
+              f" {r['x_env_loop']:6.2f} {r['reset_ms_per_sub_env']:8.2f} {py:>7} {cloud:>7} {r['rss_mb']:7.1f}"
               f" {'yes' if r['same_work'] else 'NO':>9}")  # fmt: skip
 
 
@@ -220,20 +280,27 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--collision", default="convex_hull", choices=["convex_hull", "coacd"])
     parser.add_argument("--num-envs", type=int, nargs="+", default=[2, 8, 32, 128])
     parser.add_argument("--threads", type=int, nargs="+", default=[1, 2])
-    parser.add_argument("--episodes", type=int, default=3, help="episodes per configuration and object")
+    parser.add_argument("--episodes", type=int, default=1, help="episodes per configuration and object")
+    parser.add_argument("--repeats", type=int, default=5, help="whole measurements; the table gives medians")
     parser.add_argument("--episode-steps", type=int, default=100)
     parser.add_argument("--out", type=Path, default=None, help="also write the rows as JSON here")
     args = parser.parse_args(argv)
-    if min(args.num_envs + args.threads + [args.episodes, args.episode_steps]) < 1:
+    if min(args.num_envs + args.threads + [args.episodes, args.episode_steps, args.repeats]) < 1:
         parser.error("counts must be >= 1")
     load_before = os.getloadavg()
-    rows = measure(args)
+    repeats = [measure(args) for _ in range(args.repeats)]
+    rows = summarise(repeats)
     load_after = os.getloadavg()
-    print(f"load average before {load_before}, after {load_after}; {os.cpu_count()} CPUs")
+    print(f"load average before {load_before}, after {load_after}; {os.cpu_count()} CPUs; medians of {args.repeats}")
     print_table(rows)
+    for r in rows:
+        if "x_baseline_range" in r:
+            ranges = "  ".join(f"{k} {lo:.2f}-{hi:.2f}" for k in RATIOS if (f"{k}_range" in r)
+                               for lo, hi in [r[f"{k}_range"]])  # fmt: skip
+            print(f"  {r['config']:28} range: {ranges}")
     if args.out is not None:
         payload = {"args": {k: str(v) for k, v in vars(args).items()}, "load_before": load_before,
-                   "load_after": load_after, "cpus": os.cpu_count(), "rows": rows}  # fmt: skip
+                   "load_after": load_after, "cpus": os.cpu_count(), "rows": rows, "repeats": repeats}  # fmt: skip
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(payload, indent=1))
     return 0
