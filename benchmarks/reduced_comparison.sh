@@ -7,7 +7,9 @@
 #   PARALLEL=1 benchmarks/reduced_comparison.sh # multitask beside encoder->geometry: both cores, shorter wall
 #
 # Env: STEPS (env steps per policy, default 200000), OBJECTS (training objects), HELDOUT (held-out objects),
-# ENCODER_SAMPLES (PointNet pre-training samples per epoch, default 8500; the original: 100000).
+# ENCODER_SAMPLES (PointNet pre-training samples per epoch, default 8500; the original: 100000), REPLAY_RATIO
+# (sampled per collected transition for both methods; default: the short budget's, the original's 22.966),
+# ENCODER (an encoder checkpoint to reuse instead of pre-training one).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT="${OUT:-runs/reduced}"
@@ -16,16 +18,22 @@ OBJECTS="${OBJECTS:-cube mug banana apple}"
 HELDOUT="${HELDOUT:-dice bowl}"
 ENCODER_SAMPLES="${ENCODER_SAMPLES:-8500}"
 PARALLEL="${PARALLEL:-0}"
+ENCODER="${ENCODER:-}"
+RATIO=()
+if [ -n "${REPLAY_RATIO:-}" ]; then RATIO=(--replay-ratio "$REPLAY_RATIO"); fi
 mkdir -p "$OUT/results"
 # shellcheck disable=SC2086  # object lists are word lists on purpose
 multitask() {
-    dexbench train multitask --budget short --easy --objects $OBJECTS --total-env-steps "$STEPS" \
+    dexbench train multitask --budget short --easy --objects $OBJECTS --total-env-steps "$STEPS" "${RATIO[@]}" \
         --run-dir "$OUT/multitask" --no-progress
 }
 geometry() {
-    dexbench train encoder --out "$OUT/encoder" --samples-per-epoch "$ENCODER_SAMPLES" --threads 1
-    dexbench train geometry --budget short --easy --objects $OBJECTS --total-env-steps "$STEPS" \
-        --encoder "$OUT/encoder/encoder.pt" --run-dir "$OUT/geometry" --no-progress
+    if [ -z "$ENCODER" ]; then
+        dexbench train encoder --out "$OUT/encoder" --samples-per-epoch "$ENCODER_SAMPLES" --threads 1
+        ENCODER="$OUT/encoder/encoder.pt"
+    fi
+    dexbench train geometry --budget short --easy --objects $OBJECTS --total-env-steps "$STEPS" "${RATIO[@]}" \
+        --encoder "$ENCODER" --run-dir "$OUT/geometry" --no-progress
 }
 start=$(date +%s)
 if [ "$PARALLEL" = 1 ]; then

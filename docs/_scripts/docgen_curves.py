@@ -27,7 +27,14 @@ def gen_curves() -> None:
         if not rows:
             continue
         fig, ax = plt.subplots(figsize=(6, 3.2), dpi=100)
-        if "env_steps" in rows[0]:  # benchmarks/learning_check.py: evaluated success vs env steps
+        if "success_rate" in rows[0]:  # the cycle trainer's progress.csv: training episodes (with exploration)
+            x = [float(r["env_steps"]) for r in rows]
+            y = [float(r["success_rate"]) for r in rows]
+            window = max(1, len(y) // 20)
+            smooth = [sum(part) / len(part) for part in (y[max(0, i - window + 1) : i + 1] for i in range(len(y)))]
+            ax.plot(x, y, color="lightgray", lw=0.8, label="per cycle")
+            ax.plot(x, smooth, label=f"training success, mean of {window} cycles")
+        elif "env_steps" in rows[0]:  # benchmarks/learning_check.py: evaluated success vs env steps
             x = [float(r["env_steps"]) for r in rows]
             ax.plot(x, [float(r["success"]) for r in rows], marker="o", label="DDPG+HER, deterministic eval")
             ax.plot(x, [float(r["zero_policy"]) for r in rows], ls="--", color="gray", label="zero action")
