@@ -125,10 +125,11 @@ def run_episodes(env: Any, actions: np.ndarray, timer: BatchStepTimer) -> tuple[
     return out, obs["observation"]
 
 
-def baseline(names: list[str], args: argparse.Namespace, timer: BatchStepTimer) -> dict[str, tuple[Timing, np.ndarray]]:
-    """Per object ``k``: one ``gymnasium.make`` env seeded ``k``, its episodes; timing and last observation."""
+def baseline(names: list[str], args: argparse.Namespace, timer: BatchStepTimer,
+             first_seed: int = 0) -> dict[str, tuple[Timing, np.ndarray]]:  # fmt: skip
+    """Per object ``k``: one ``gymnasium.make`` env seeded ``first_seed + k``, its episodes; timing, last obs."""
     out = {}
-    for k, name in enumerate(names):
+    for k, name in enumerate(names, first_seed):
         env = gym.make(dexbench.env_id(name), collision=args.collision)
         env.reset(seed=k)
         out[name] = run_episodes(env, episode_actions(k, args), timer)
