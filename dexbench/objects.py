@@ -9,12 +9,13 @@ not a benchmark object (or by :func:`dexbench.register_persisted`).
 from __future__ import annotations
 
 import difflib
-import re
 import threading
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
 from typing import TYPE_CHECKING, Literal
+
+from dexbench_assets.spec import NAME_RE
 
 if TYPE_CHECKING:
     from dexbench_assets import MeshRequest
@@ -52,8 +53,8 @@ SPLITS: Mapping[str, tuple[str, ...]] = MappingProxyType(
     {"train": TRAIN_OBJECTS, "test": TEST_OBJECTS, "all": ALL_OBJECTS}
 )
 
-#: Object names: lowercase letters, digits and ``_``, starting with a letter or digit (``\Z``: no trailing newline).
-NAME_PATTERN = re.compile(r"^[a-z0-9][a-z0-9_]*\Z")
+#: Object names: the asset pipeline's rule (1-64 of ``[a-z0-9_]``; use with ``fullmatch``).
+NAME_PATTERN = NAME_RE
 
 
 class UnknownObjectError(KeyError):
@@ -184,7 +185,7 @@ def get_object(name: str) -> ObjectSpec:
         raise TypeError(f"an object name must be a string, got {name!r}")
     if name in _ALL_NAMES:
         return OBJECTS[name]
-    if name not in _CUSTOM and NAME_PATTERN.match(name):
+    if name not in _CUSTOM and NAME_PATTERN.fullmatch(name):
         load_persisted_once()
     if name in _CUSTOM:
         return _CUSTOM[name]

@@ -22,7 +22,9 @@ PIPELINE_VERSION = 2
 #: Longest object name: the cache folder ``.tmp-<name>-<key16>-<random>`` must stay under 255 bytes.
 MAX_NAME_LENGTH = 64
 
-_NAME_RE = re.compile(r"[a-z0-9_]+")
+#: Object names (benchmark and custom): 1-64 lowercase letters, digits and ``_``, the first a letter or digit
+#: (use with ``fullmatch``). The one rule: the core's ``NAME_PATTERN`` and the policy card use it.
+NAME_RE = re.compile(rf"[a-z0-9][a-z0-9_]{{0,{MAX_NAME_LENGTH - 1}}}")
 _SHA1_RE = re.compile(r"[0-9a-f]{40}")
 
 
@@ -94,11 +96,13 @@ class MeshRequest:
 
 
 def check_name(name: object) -> None:
-    """Raise :class:`InvalidNameError` unless ``name`` is 1-64 characters of ``[a-z0-9_]`` (whole string)."""
-    if not isinstance(name, str) or not _NAME_RE.fullmatch(name):
-        raise InvalidNameError(f"object name {name!r} must match [a-z0-9_]+ (lowercase letters, digits, '_')")
-    if len(name) > MAX_NAME_LENGTH:
+    """Raise :class:`InvalidNameError` unless ``name`` matches :data:`NAME_RE` (whole string, 1-64 characters)."""
+    if isinstance(name, str) and len(name) > MAX_NAME_LENGTH:
         raise InvalidNameError(f"object name is {len(name)} characters long; use at most {MAX_NAME_LENGTH}")
+    if not isinstance(name, str) or not NAME_RE.fullmatch(name):
+        raise InvalidNameError(
+            f"object name {name!r} must be lowercase letters, digits and '_', starting with a letter or digit"
+        )
 
 
 def request_for_object(name: str) -> MeshRequest:
@@ -160,6 +164,7 @@ __all__ = [
     "MAX_NAME_LENGTH",
     "UPSTREAM_COMMIT",
     "UPSTREAM_REPO",
+    "NAME_RE",
     "check_name",
     "load_manifest",
     "request_for_object",

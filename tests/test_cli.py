@@ -84,7 +84,7 @@ def test_assets_add_registers_custom_object(home, tmp_path):
 def test_register_object_rejects_bad_input(tmp_path, home):
     with pytest.raises(ValueError, match="benchmark objects"):
         dexbench.register_object("cube", tmp_path / "x.stl")
-    with pytest.raises(ValueError, match="must match"):
+    with pytest.raises(ValueError, match="lowercase letters, digits"):
         dexbench.register_object("My Mesh", tmp_path / "x.stl")
     with pytest.raises(FileNotFoundError, match="not found"):
         dexbench.register_object("nothing_here", tmp_path / "missing.stl")

@@ -105,6 +105,18 @@ def test_objects_mapping_is_read_only_and_complete():
         OBJECTS["cube"] = get_object("mug")  # type: ignore[index]
 
 
-@pytest.mark.parametrize("name", ["cube\n", "Cube", "_cube", "cube-1", "", "cu be"])
+@pytest.mark.parametrize("name", ["cube\n", "Cube", "_cube", "cube-1", "", "cu be", "a" * 65])
 def test_name_pattern_rejects_bad_names(name):
-    assert NAME_PATTERN.match(name) is None and NAME_PATTERN.fullmatch(name) is None
+    from dexbench_assets import InvalidNameError, check_name
+
+    assert NAME_PATTERN.fullmatch(name) is None
+    with pytest.raises(InvalidNameError):
+        check_name(name)
+
+
+@pytest.mark.parametrize("name", ["cube", "x_1", "9lives", "a" * 64])
+def test_one_name_rule_for_objects_assets_and_cards(name):
+    from dexbench_assets import check_name
+
+    assert NAME_PATTERN.fullmatch(name)
+    check_name(name)

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any, get_args
 
 from dexbench.envs.config import CollisionMode
+from dexbench.objects import NAME_PATTERN
 
 #: File name of the card, beside ``model.zip`` in a run folder (the one place this name is defined).
 CARD_FILE = "dexbench_policy.json"
@@ -218,7 +219,7 @@ def _check_training(card: dict[str, Any]) -> None:
     if not isinstance(objects, (list, tuple)) or not objects:
         _fail("training.objects", "must be a non-empty list of object names")
     for name in objects:
-        _text("training.objects", name, r"[a-z0-9][a-z0-9_]{0,99}")
+        _text("training.objects", name, NAME_PATTERN.pattern)
     for key in ("env_steps", "seed"):
         if not _is_int(training[key]) or training[key] < 0:
             _fail(f"training.{key}", f"must be an integer >= 0, got {training[key]!r:.100}")
