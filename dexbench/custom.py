@@ -45,7 +45,7 @@ def _registry_path() -> Path:
 
 
 def check_custom_name(name: object) -> str:
-    """Validate a custom object's name (``[a-z0-9_]``, 1-64 chars, not a benchmark object or split name)."""
+    """Validate a custom object's name (``NAME_RE``: 1-64 of ``[a-z0-9_]``, not a benchmark object or split)."""
     check_name(name)
     assert isinstance(name, str)
     if name in OBJECTS:

@@ -50,7 +50,7 @@ def _files_under(root: Path) -> list[str]:
 @pytest.mark.parametrize(
     "name",
     ["thing\n", "thing\n\n", "\nthing", "Thing", "my-thing", "my thing", "", "thing.stl", "../x", "a" * 65,
-     "a" * 230, "mug", "cube", "all", "train", "test", "custom", 5, None],
+     "a" * 230, "_x", "mug", "cube", "all", "train", "test", "custom", 5, None],
 )  # fmt: skip
 def test_bad_custom_names_are_refused(name: object, asset_env: Path, tmp_path: Path) -> None:
     with pytest.raises(ValueError) as err:
@@ -62,7 +62,7 @@ def test_bad_custom_names_are_refused(name: object, asset_env: Path, tmp_path: P
 
 
 def test_good_names_pass() -> None:
-    for name in ("thing", "a", "my_thing_2", "a" * 64, "_x"):
+    for name in ("thing", "a", "my_thing_2", "a" * 64, "x_", "9lives"):
         assert check_custom_name(name) == name
 
 
