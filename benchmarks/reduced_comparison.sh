@@ -9,7 +9,13 @@
 # Env: STEPS (env steps per policy, default 200000), OBJECTS (training objects), HELDOUT (held-out objects),
 # ENCODER_SAMPLES (PointNet pre-training samples per epoch, default 8500; the original: 100000), REPLAY_RATIO
 # (sampled per collected transition for both methods; default: the short budget's, the original's 22.966),
-# ENCODER (an encoder checkpoint to reuse instead of pre-training one).
+# ENCODER (an encoder checkpoint to reuse instead of pre-training one), EVAL_EPISODES (episodes per object of the
+# evaluations, default the protocol's 5; more narrows the intervals of one policy's success), EVAL_ONLY=1 (only
+# the evaluations, of the policies already in $OUT).
+#
+# Run in session 2 of the round (results in baselines/results/reduced/, see baselines/README.md):
+#   PARALLEL=1 REPLAY_RATIO=5.7415 ENCODER=runs/encoder/encoder.pt benchmarks/reduced_comparison.sh
+#   EVAL_ONLY=1 EVAL_EPISODES=50 benchmarks/reduced_comparison.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT="${OUT:-runs/reduced}"
@@ -19,6 +25,7 @@ HELDOUT="${HELDOUT:-dice bowl}"
 ENCODER_SAMPLES="${ENCODER_SAMPLES:-8500}"
 PARALLEL="${PARALLEL:-0}"
 ENCODER="${ENCODER:-}"
+EVAL_EPISODES="${EVAL_EPISODES:-5}"
 RATIO=()
 if [ -n "${REPLAY_RATIO:-}" ]; then RATIO=(--replay-ratio "$REPLAY_RATIO"); fi
 mkdir -p "$OUT/results"
@@ -36,18 +43,23 @@ geometry() {
         --encoder "$ENCODER" --run-dir "$OUT/geometry" --no-progress
 }
 start=$(date +%s)
+if [ "${EVAL_ONLY:-0}" = 1 ]; then PARALLEL=skip; fi
 if [ "$PARALLEL" = 1 ]; then
     multitask > "$OUT/multitask.log" 2>&1 &
     mt=$!
     geometry
     wait "$mt"
-else
+elif [ "$PARALLEL" != skip ]; then
     multitask
     geometry
 fi
 # shellcheck disable=SC2086
 for method in multitask geometry; do
-    dexbench eval --policy "$OUT/$method/model.zip" --objects $OBJECTS --out "$OUT/results/$method-train.json"
-    dexbench eval --policy "$OUT/$method/model.zip" --objects $HELDOUT --out "$OUT/results/$method-heldout.json"
+    for which in train heldout; do
+        objects=$OBJECTS
+        if [ "$which" = heldout ]; then objects=$HELDOUT; fi
+        dexbench eval --policy "$OUT/$method/model.zip" --objects $objects --episodes "$EVAL_EPISODES" --quiet \
+            --out "$OUT/results/$method-$which.json"
+    done
 done
 echo "reduced comparison: $(( $(date +%s) - start )) s wall (PARALLEL=$PARALLEL)"
