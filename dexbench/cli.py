@@ -16,6 +16,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from dexbench._version import __version__
+from dexbench.eval.card import OBSERVATIONS
 from dexbench.eval.protocol import DEFAULT_ENV_KWARGS, DEFAULT_EPISODES, DEFAULT_MAX_STEPS
 from dexbench.objects import SPLITS
 from dexbench_assets.params import COLLISION_MODES as COLLISIONS
@@ -162,7 +163,7 @@ def _add_eval_parser(sub: argparse._SubParsersAction) -> None:
     _add_selection(ev, default_split="test", collision=None)
     ev.add_argument("--episodes", type=positive_int, help=f"episodes per object and run (protocol: {DEFAULT_EPISODES})")
     ev.add_argument("--max-steps", type=positive_int, help=f"steps per episode (protocol: {DEFAULT_MAX_STEPS})")
-    ev.add_argument("--observation", choices=("state", "point_cloud"),
+    ev.add_argument("--observation", choices=OBSERVATIONS,
                     help="the policy's observation (default: its policy card, else state)")  # fmt: skip
     ev.add_argument("--num-points", type=positive_int, help="points per cloud (default: the card's, else 128)")
     ev.add_argument("--jobs", type=positive_int, default=1, help="parallel worker processes (results do not "

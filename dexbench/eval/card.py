@@ -20,7 +20,7 @@ import re
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, get_args
+from typing import Any, Literal, get_args
 
 from dexbench.envs.config import CollisionMode
 from dexbench.objects import NAME_PATTERN
@@ -29,7 +29,9 @@ from dexbench.objects import NAME_PATTERN
 CARD_FILE = "dexbench_policy.json"
 #: The card format this module reads and writes.
 CARD_FORMAT = "dexbench-policy-card/1"
-OBSERVATIONS = ("state", "point_cloud")
+#: What a policy observes: the state dict, or the state dict with point clouds (the one list of them).
+ObservationType = Literal["state", "point_cloud"]
+OBSERVATIONS: tuple[ObservationType, ...] = get_args(ObservationType)
 COLLISION_MODES: tuple[str, ...] = get_args(CollisionMode)
 #: Leaderboard method names: the result schema's rule (letters, digits, `` ._+()-``; at most 80 characters).
 METHOD_NAME_PATTERN = r"[A-Za-z0-9][A-Za-z0-9 ._+()-]{0,79}"

@@ -17,13 +17,13 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from multiprocessing import get_all_start_methods, get_context
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
 from dexbench.envs.config import CollisionMode
-from dexbench.eval.card import COLLISION_MODES, PolicyCard, check_point_cloud_settings
+from dexbench.eval.card import COLLISION_MODES, OBSERVATIONS, ObservationType, PolicyCard, check_point_cloud_settings
 from dexbench.eval.policy import Policy, PolicyError, check_policy, load_policy_factory
 from dexbench.eval.progress import Progress, fingerprint
 from dexbench.eval.protocol import (
@@ -36,8 +36,6 @@ from dexbench.eval.protocol import (
 )
 from dexbench.registration import env_id
 
-ObservationType = Literal["state", "point_cloud"]
-OBSERVATION_TYPES: tuple[ObservationType, ...] = ("state", "point_cloud")
 #: A policy as :func:`evaluate` takes it: a spec string (any ``jobs``) or a policy object (``jobs=1``).
 PolicyLike = str | Policy
 MAX_EPISODES = 10_000
@@ -72,8 +70,8 @@ class EvalSettings:
                 raise ValueError(f"{name} must be an integer in [1, {MAX_EPISODES}], got {value!r}")
         if self.collision not in COLLISION_MODES:
             raise ValueError(f"collision must be one of {COLLISION_MODES}, got {self.collision!r}")
-        if self.observation not in OBSERVATION_TYPES:
-            raise ValueError(f"observation must be one of {OBSERVATION_TYPES}, got {self.observation!r}")
+        if self.observation not in OBSERVATIONS:
+            raise ValueError(f"observation must be one of {OBSERVATIONS}, got {self.observation!r}")
         if self.point_cloud is not None:
             if self.observation != "point_cloud":
                 raise ValueError("point_cloud settings need observation='point_cloud'")
