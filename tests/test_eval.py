@@ -328,7 +328,8 @@ def test_policy_card_rejects_bad_files(tmp_path):
     path = tmp_path / CARD_FILE
     for text, match in [("[" * 100_000, "not valid JSON"), ('{"format": 1}', "format"), ("[]", "JSON object"),
                         ('{"format": "dexbench-policy-card/1", "x": 1}', "unknown field"),
-                        ('{"format": "dexbench-policy-card/1"}', "missing field"), ('{"a": NaN}', "valid JSON")]:
+                        ('{"format": "dexbench-policy-card/1"}', "missing field"), ('{"a": NaN}', "valid JSON"),
+                        ('{"format": 1, "format": 2}', "duplicate key")]:
         path.write_text(text)
         with pytest.raises(PolicyCardError, match=match):
             PolicyCard.read(tmp_path)

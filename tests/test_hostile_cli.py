@@ -52,6 +52,7 @@ def test_usage_errors_exit_2_before_work(tmp_path, extra, capsys, no_work):
     (["--policy", "zero", "--hyperparameters", "[1, 2]"], "JSON object"),
     (["--policy", "zero", "--hyperparameters", "[" * 50_000 + "]" * 50_000], "--hyperparameters"),
     (["--policy", "zero", "--hyperparameters", '{"a": NaN}'], "--hyperparameters"),
+    (["--policy", "zero", "--hyperparameters", '{"lr": 1, "lr": 2}'], "duplicate key"),
     (["--policy", "zero", "--training-objects", "cube,nope_object"], "nope_object"),
     (["--policy", "zero", "--training-objects", "cube,cube"], "--training-objects"),
     (["--policy", "zero", "--method-name", "zero\n"], "--method-name"),

@@ -115,7 +115,7 @@ class PolicyCard:
         if len(raw) > MAX_CARD_BYTES:
             raise PolicyCardError(f"policy card {path} is larger than {MAX_CARD_BYTES} bytes")
         try:
-            data = json.loads(raw, parse_constant=_reject_constant)
+            data = strict_json_loads(raw)
         except (ValueError, RecursionError) as err:
             raise PolicyCardError(f"policy card {path} is not valid JSON: {_first_line(err)}") from err
         try:
@@ -137,7 +137,24 @@ def _first_line(err: BaseException) -> str:
 
 
 def _reject_constant(name: str) -> Any:
-    raise ValueError(f"non-finite number {name}")
+    raise ValueError(f"non-finite number {name} (NaN/Infinity are not valid JSON numbers)")
+
+
+def _no_duplicate_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    seen: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in seen:
+            raise ValueError(f"duplicate key {key!r}")
+        seen[key] = value
+    return seen
+
+
+def strict_json_loads(text: str | bytes) -> Any:
+    """``json.loads`` refusing NaN/Infinity and duplicate keys (``ValueError``; ``RecursionError`` if too deep).
+
+    The one strict parser of the eval package: policy cards, result files, ``--hyperparameters``.
+    """
+    return json.loads(text, parse_constant=_reject_constant, object_pairs_hook=_no_duplicate_keys)
 
 
 def _fail(name: str, message: str) -> None:

@@ -7,7 +7,6 @@ collision, training facts, hyperparameters); command-line flags override them.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import re
 import shlex
@@ -23,6 +22,7 @@ from dexbench.eval.card import (
     PolicyCardError,
     card_beside,
     check_json_value,
+    strict_json_loads,
 )
 from dexbench.eval.harness import EvalSettings
 from dexbench.eval.policy import load_policy_factory
@@ -141,7 +141,7 @@ def _hyperparameters(value: str | None, card: PolicyCard | None) -> dict[str, An
     if len(value) > MAX_HYPERPARAMETERS_CHARS:
         raise ValueError(f"--hyperparameters: longer than {MAX_HYPERPARAMETERS_CHARS} characters")
     try:
-        parsed = json.loads(value)
+        parsed = strict_json_loads(value)
     except RecursionError:
         raise ValueError("--hyperparameters: JSON nested too deeply") from None
     except ValueError as err:

@@ -6,7 +6,6 @@ policy) are refused with one issue: their seeds are not training runs, so they c
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from collections.abc import Callable
@@ -14,7 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from dexbench.eval.card import PolicyCardError, check_json_value
+from dexbench.eval.card import PolicyCardError, check_json_value, strict_json_loads
 from dexbench.eval.protocol import PROTOCOLS, episode_seeds, protocol_record
 from dexbench.eval.results import (
     SCHEMA_VERSION,
@@ -62,23 +61,10 @@ def _json_path(parts: Any) -> str:
     return path
 
 
-def _reject_constant(name: str) -> Any:
-    raise ValueError(f"non-finite number {name} (NaN/Infinity are not valid JSON numbers)")
-
-
-def _no_duplicate_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
-    seen: dict[str, Any] = {}
-    for key, value in pairs:
-        if key in seen:
-            raise ValueError(f"duplicate key {key!r}")
-        seen[key] = value
-    return seen
-
-
 def parse_result(text: str, source: str = "<result>") -> dict[str, Any]:
     """Parse strictly: no NaN/Infinity, no duplicate keys, bounded nesting; errors raise ResultValidationError."""
     try:
-        return json.loads(text, parse_constant=_reject_constant, object_pairs_hook=_no_duplicate_keys)
+        return strict_json_loads(text)
     except RecursionError:
         raise ResultValidationError(source, [Issue("$", "strict JSON", "nested too deeply to parse")]) from None
     except ValueError as err:
