@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from baselines.configs import BUDGETS, VARIANTS, TrainConfig
+from dexbench.checks import is_int
 from dexbench.registration import env_id
 from dexbench_assets.fsio import atomic_write_json
 
@@ -140,7 +141,7 @@ def check_inputs(variant: str, objects: Sequence[str], config: TrainConfig, seed
     """Every argument, before any work: one-line ``ValueError``/``FileNotFoundError`` naming the input."""
     if variant not in VARIANTS:
         raise ValueError(f"variant must be one of {VARIANTS}, got {variant!r}")
-    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**32:
+    if not is_int(seed) or not 0 <= seed < 2**32:
         raise ValueError(f"--seed must be an integer in [0, 2**32), got {seed!r}")
     config.check(len(objects))
     if variant == "geometry":

@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from dexbench.checks import is_int
 from dexbench.objects import get_object
 
 
@@ -22,7 +23,7 @@ def seeds_of(seed: int | Sequence[int | None] | None, num_envs: int) -> list[int
     if len(seeds) != num_envs:
         raise ValueError(f"seed as a list must have num_envs={num_envs} entries, got {len(seeds)}")
     for s in seeds:
-        if s is not None and (isinstance(s, bool) or not isinstance(s, (int, np.integer))):
+        if s is not None and not is_int(s):
             raise TypeError(f"every seed in the list must be an int or None, got {s!r}")
     return [None if s is None else int(s) for s in seeds]
 

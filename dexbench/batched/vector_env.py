@@ -22,6 +22,7 @@ from dexbench.batched.options import actions_of, objects_option, reset_mask_of, 
 from dexbench.batched.pool import SimPool, copy_rows
 from dexbench.batched.reset import Mapper, in_turn, reset_rows
 from dexbench.batched.sims import ObjectSim, load_object_sim
+from dexbench.checks import is_int
 from dexbench.envs.config import RewardType, RotateConfig
 from dexbench.envs.multi import OBJECT_SAMPLINGS, ObjectSampling
 from dexbench.envs.rotate import ACTION_DIM, REWARD_TYPES, DexRotateEnv
@@ -93,7 +94,7 @@ class DexRotateVectorEnv(VectorEnv):
         self._check_args(num_envs, reward_type, render_mode, object_sampling, max_episode_steps)
         check_collision_mode(collision)
         for name, value in (("width", width), ("height", height)):
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 1 <= value <= 8192:
+            if not is_int(value) or not 1 <= value <= 8192:
                 raise ValueError(f"{name} must be an integer number of pixels in [1, 8192], got {value!r}")
         self.num_envs = int(num_envs)
         self.autoreset_mode = AutoresetMode(autoreset_mode)
@@ -124,7 +125,7 @@ class DexRotateVectorEnv(VectorEnv):
     def _check_args(
         num_envs: int, reward_type: str, render_mode: str | None, sampling: str, max_steps: int | None
     ) -> None:
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+        if not is_int(num_envs) or num_envs < 1:
             raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
         if reward_type not in REWARD_TYPES:
             raise ValueError(f"reward_type must be one of {REWARD_TYPES}, got {reward_type!r}")
@@ -183,7 +184,7 @@ class DexRotateVectorEnv(VectorEnv):
     def _make_pool(self, nthread: int | None) -> None:
         if nthread is None:
             nthread = os.cpu_count() or 1
-        if isinstance(nthread, bool) or not isinstance(nthread, (int, np.integer)) or nthread < 1:
+        if not is_int(nthread) or nthread < 1:
             raise ValueError(f"nthread must be None or an int >= 1, got {nthread!r}")
         self.nthread = min(int(nthread), self.num_envs)
         # one object: its batch's own pool runs all rows; several: single-threaded batches on our lanes (a

@@ -29,6 +29,7 @@ import numpy as np
 from gymnasium import spaces
 
 from dexbench import hand, scene
+from dexbench.checks import is_int
 from dexbench.envs import reset as stages
 from dexbench.envs.config import RewardType, RotateConfig
 from dexbench.geometry import CollisionMode, check_collision_mode
@@ -92,7 +93,7 @@ class DexRotateEnv(gym.Env):
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}")
         check_collision_mode(collision)
         for name, value in (("width", width), ("height", height)):
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 1 <= value <= 8192:
+            if not is_int(value) or not 1 <= value <= 8192:
                 raise ValueError(f"{name} must be an integer number of pixels in [1, 8192], got {value!r}")
         self._init_kwargs = dict(
             object_name=object_name, collision=collision, reward_type=reward_type, config=config,

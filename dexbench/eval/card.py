@@ -226,6 +226,7 @@ def _check_env(card: dict[str, Any]) -> None:
 
 
 def _is_int(value: Any) -> bool:
+    """A JSON integer: a Python ``int``, not a bool (nor a numpy integer, which ``json`` cannot write)."""
     return isinstance(value, int) and not isinstance(value, bool)
 
 

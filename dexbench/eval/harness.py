@@ -22,6 +22,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from dexbench.checks import is_int
 from dexbench.envs.config import CollisionMode
 from dexbench.eval.card import COLLISION_MODES, OBSERVATIONS, ObservationType, PolicyCard, check_point_cloud_settings
 from dexbench.eval.policy import Policy, PolicyError, check_policy, load_policy_factory
@@ -66,7 +67,7 @@ class EvalSettings:
 
     def __post_init__(self) -> None:
         for name, value in (("episodes", self.episodes), ("max_steps", self.max_steps)):
-            if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= MAX_EPISODES:
+            if not is_int(value) or not 1 <= value <= MAX_EPISODES:
                 raise ValueError(f"{name} must be an integer in [1, {MAX_EPISODES}], got {value!r}")
         if self.collision not in COLLISION_MODES:
             raise ValueError(f"collision must be one of {COLLISION_MODES}, got {self.collision!r}")
@@ -347,7 +348,7 @@ def _check_request(runs: list[PolicyLike], objects: Sequence[str], jobs: int) ->
         raise ValueError("give at least one object")
     if len(set(objects)) != len(objects):
         raise ValueError(f"objects must be distinct, got {list(objects)}")
-    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+    if not is_int(jobs) or jobs < 1:
         raise ValueError(f"jobs must be an integer >= 1, got {jobs!r}")
     if jobs > 1 and any(not isinstance(p, str) for p in runs):
         raise ValueError("in-memory policy objects run with jobs=1; pass a 'module:factory' spec for jobs > 1")

@@ -36,6 +36,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from dexbench.checks import is_int
 from dexbench.geometry import POINT_SAMPLINGS, POOL_SEED, POOL_SIZE, ObjectGeometry, PointPool, point_pool
 from dexbench.geometry import build_pool as _build_geometry_pool
 from dexbench.rotations import quat_to_mat, quats_to_mats
@@ -64,7 +65,7 @@ class PointCloudSettings:
     normals: bool = True
 
     def __post_init__(self) -> None:
-        if isinstance(self.num_points, bool) or not isinstance(self.num_points, (int, np.integer)):
+        if not is_int(self.num_points):
             raise TypeError(f"PointCloudSettings.num_points must be an integer >= 1, got {self.num_points!r}")
         if int(self.num_points) < 1:
             raise ValueError(f"PointCloudSettings.num_points must be an integer >= 1, got {self.num_points!r}")
