@@ -60,6 +60,7 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--batch-per-object", type=_int_at_least(1, "--batch-per-object"))
     p.add_argument("--easy", action="store_true", help="train on the easy preset (short turns; learning checks)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--threads", type=_int_at_least(1, "--threads"), default=1, help="torch threads on a CPU")
 
 
 def register(subparsers: Any) -> None:
@@ -157,7 +158,8 @@ def run_train(args: argparse.Namespace) -> int:
     try:
         model = train(args.variant, run_dir, objects=objects, config=config, seed=args.seed, encoder=args.encoder,
                       finetune=args.finetune, resume=args.resume, budget=args.budget,
-                      env_kwargs=easy_kwargs() if args.easy else None, progress=not args.no_progress)  # fmt: skip
+                      env_kwargs=easy_kwargs() if args.easy else None, progress=not args.no_progress,
+                      threads=args.threads)  # fmt: skip
     except (ValueError, FileNotFoundError) as err:
         return _fail(err)
     # An oracle is evaluated on its own object; multi-task policies on the held-out split.

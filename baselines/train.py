@@ -250,8 +250,12 @@ def train(
     env_kwargs: dict[str, Any] | None = None,
     log: Callable[[str], None] = print,
     progress: bool = True,
+    threads: int = 1,
 ) -> Path:
-    """Train ``variant`` on ``objects`` with the cycle scheme; returns the final model path (``run_dir/model.zip``)."""
+    """Train ``variant`` on ``objects`` with the cycle scheme; returns the final model path (``run_dir/model.zip``).
+
+    ``threads``: torch threads on a CPU device (1 by default: the vector env's batch threads use the others).
+    """
     import torch
 
     from baselines.clouds import CloudPoser, make_settings
@@ -262,7 +266,7 @@ def train(
     _fresh_run_dir(run_dir, resume)
     device = resolve_device(config.device)
     if device.type == "cpu":
-        torch.set_num_threads(1)
+        torch.set_num_threads(threads)
     cloud = make_settings(config.num_points)
     meta = {"variant": variant, "objects": list(objects), "seed": seed, "budget": budget, "config": config.to_dict(),
             "encoder": str(encoder) if encoder else None, "finetune": finetune,

@@ -11,7 +11,8 @@
 # (sampled per collected transition for both methods; default: the short budget's, the original's 22.966),
 # ENCODER (an encoder checkpoint to reuse instead of pre-training one), EVAL_EPISODES (episodes per object of the
 # evaluations, default the protocol's 5; more narrows the intervals of one policy's success), EVAL_ONLY=1 (only
-# the evaluations, of the policies already in $OUT).
+# the evaluations, of the policies already in $OUT), GEOMETRY_THREADS (torch threads of the geometry-aware
+# training, default 1).
 #
 # Run in session 2 of the round (results in baselines/results/reduced/, see baselines/README.md):
 #   PARALLEL=1 REPLAY_RATIO=5.7415 ENCODER=runs/encoder/encoder.pt benchmarks/reduced_comparison.sh
@@ -40,7 +41,7 @@ geometry() {
         ENCODER="$OUT/encoder/encoder.pt"
     fi
     dexbench train geometry --budget short --easy --objects $OBJECTS --total-env-steps "$STEPS" "${RATIO[@]}" \
-        --encoder "$ENCODER" --run-dir "$OUT/geometry" --no-progress
+        --encoder "$ENCODER" --run-dir "$OUT/geometry" --no-progress --threads "${GEOMETRY_THREADS:-1}"
 }
 start=$(date +%s)
 if [ "${EVAL_ONLY:-0}" = 1 ]; then PARALLEL=skip; fi
