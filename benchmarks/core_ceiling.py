@@ -31,8 +31,7 @@ def _timed(names: list[str], offset: int, args: argparse.Namespace, start: mp.Ba
     if start is not None:
         start.wait()
     t = time.perf_counter()
-    timings = baseline(names, args, BatchStepTimer(), first_seed=offset)
-    assert len(timings) == len(names)
+    baseline(names, args, BatchStepTimer(), first_seed=offset)
     return time.perf_counter() - t
 
 

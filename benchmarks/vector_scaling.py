@@ -161,12 +161,18 @@ class EnvLoop:
             env.close()
 
 
+def sub_env_work(names: list[str], args: argparse.Namespace) -> tuple[list[int], np.ndarray]:
+    """Each sub-env's baseline seed (its object's index ``k``) and the stacked actions (episodes, steps, N, 20)."""
+    k = [i % len(set(names)) for i in range(len(names))]
+    per_object = {j: episode_actions(j, args) for j in set(k)}
+    return k, np.stack([per_object[j] for j in k], axis=2)
+
+
 def loop_run(names: list[str], args: argparse.Namespace, timer: BatchStepTimer) -> tuple[Timing, np.ndarray]:
     """The N single envs of a configuration stepped in turn, on the same objects, seeds and actions."""
-    k = [i % len(set(names)) for i in range(len(names))]
+    k, actions = sub_env_work(names, args)
     loop = EnvLoop(names, k, args.collision)
-    per_object = {j: episode_actions(j, args) for j in set(k)}
-    timing, last = run_episodes(loop, np.stack([per_object[j] for j in k], axis=2), timer)
+    timing, last = run_episodes(loop, actions, timer)
     loop.close()
     return timing, last
 
@@ -174,7 +180,7 @@ def loop_run(names: list[str], args: argparse.Namespace, timer: BatchStepTimer) 
 def vector_run(names: list[str], nthread: int, clouds: bool, args: argparse.Namespace,
                timer: BatchStepTimer) -> tuple[Timing, float, np.ndarray]:  # fmt: skip
     """One vector configuration: sub-env i runs its baseline's object, seed and actions; timing, RSS, last obs."""
-    k = [i % len(set(names)) for i in range(len(names))]
+    k, actions = sub_env_work(names, args)
     before = rss_mb()
     env: Any = DexRotateVectorEnv(len(names), object_name=names, collision=args.collision, nthread=nthread,
                                   max_episode_steps=None)  # fmt: skip
@@ -182,8 +188,6 @@ def vector_run(names: list[str], nthread: int, clouds: bool, args: argparse.Name
         env = BatchedPointCloudObservation(env, num_points=128)
     env.reset(seed=k)
     grown = rss_mb() - before
-    per_object = {j: episode_actions(j, args) for j in set(k)}
-    actions = np.stack([per_object[j] for j in k], axis=2)  # (episodes, steps, N, 20)
     timing, last = run_episodes(env, actions, timer)
     env.close()
     return timing, grown, last
@@ -253,6 +257,8 @@ def summarise(repeats: list[list[dict[str, Any]]]) -> list[dict[str, Any]]:
                 merged[key] = float(np.median(values))
                 if key in RATIOS:
                     merged[f"{key}_range"] = (min(values), max(values))
+        if "rss_mb" in merged:  # later repeats reuse the compiled models: the first says what a build adds
+            merged["rss_mb"] = rows[0]["rss_mb"]
         merged["same_work"] = all(r.get("same_work", True) for r in rows)
         out.append(merged)
     return out
