@@ -19,8 +19,14 @@ from gymnasium.vector.utils import batch_space
 
 from dexbench.batched.options import reset_mask_of, seeds_of
 from dexbench.geometry import PointPool, point_pool
-from dexbench.rotations import quat_to_mat
-from dexbench.wrappers.point_cloud import PointCloudSettings, Sampling, cloud_spaces, draw_rng, settings_from
+from dexbench.wrappers.point_cloud import (
+    PointCloudSettings,
+    Sampling,
+    cloud_spaces,
+    draw_rng,
+    rotation_t,
+    settings_from,
+)
 
 
 class BatchedPointCloudObservation(VectorWrapper):
@@ -148,8 +154,8 @@ class BatchedPointCloudObservation(VectorWrapper):
 
 
 def _rotations_t(quats: np.ndarray) -> np.ndarray:
-    """Transposed rotation matrices (k, 3, 3) of (k, 4) quaternions, row by row as the single wrapper builds them."""
+    """Transposed rotation matrices (k, 3, 3) of (k, 4) quaternions, row by row (the single wrapper's function)."""
     rot_t = np.empty((len(quats), 3, 3))
     for row, quat in enumerate(quats):
-        rot_t[row] = quat_to_mat(quat / np.sqrt(quat.dot(quat))).T  # np.linalg.norm's arithmetic, without its checks
+        rot_t[row] = rotation_t(quat)
     return rot_t

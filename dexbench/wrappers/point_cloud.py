@@ -127,6 +127,14 @@ def draw_rng(seed: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence([int(seed), DRAW_STREAM_TAG]))
 
 
+def rotation_t(quat: np.ndarray) -> np.ndarray:
+    """The transposed rotation matrix (3, 3) of a quaternion, normalised first: how both cloud wrappers pose points.
+
+    ``np.linalg.norm``'s own arithmetic for a 1-d float vector (``sqrt(x.dot(x))``), without its checks.
+    """
+    return quat_to_mat(quat / np.sqrt(quat.dot(quat))).T
+
+
 def cloud_spaces(settings: PointCloudSettings, goal_cloud: bool) -> dict[str, spaces.Box]:
     """The observation keys a point-cloud wrapper adds, with their (unbatched) spaces."""
     cloud = spaces.Box(-np.inf, np.inf, (settings.num_points, settings.channels), np.float32)
@@ -218,7 +226,7 @@ class PointCloudObservation(gym.ObservationWrapper, gym.utils.RecordConstructorA
         return out
 
     def _rotate(self, points: np.ndarray, normals: np.ndarray, quat: np.ndarray) -> np.ndarray:
-        rot = quat_to_mat(quat / np.linalg.norm(quat))
+        rot_t = rotation_t(quat)
         if not self.settings.normals:
-            return (points @ rot.T).astype(np.float32)
-        return np.concatenate((points @ rot.T, normals @ rot.T), axis=1).astype(np.float32)
+            return (points @ rot_t).astype(np.float32)
+        return np.concatenate((points @ rot_t, normals @ rot_t), axis=1).astype(np.float32)
