@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from baselines.configs import BUDGETS, CLEAN_CHANGES
+from baselines.configs import BUDGETS, CLEAN_CHANGES, LITE_ENCODER
 from dexbench_assets import COLLISION_MODES as COLLISIONS
 
 VARIANT_HELP = {"oracle": "single-object DDPG+HER oracle", "multitask": "vanilla multi-task DDPG+HER",
@@ -98,10 +98,18 @@ def register(subparsers: Any) -> None:
                        "PointNet batch norm (geometry); CoACD collision on the paper budget")  # fmt: skip
     enc = sub.add_parser("encoder", help="pre-train the PointNet encoder on the training objects")
     enc.add_argument("--out", default="runs/encoder")
-    enc.add_argument("--objects", nargs="+", help="objects to train on (default: the 85 training objects)")
+    enc.add_argument("--budget", choices=("paper", "lite"), default="paper",
+                     help="pre-training settings: the original's (paper) or the Lite track's (its 10 objects, "
+                     f"{LITE_ENCODER['samples_per_epoch']:,} samples per epoch, {LITE_ENCODER['num_points']}-point "
+                     "clouds, convex-hull collision)")  # fmt: skip
+    enc.add_argument("--objects", nargs="+", help="objects to train on (default: the budget's: the 85 training "
+                     "objects, or the Lite track's 10)")  # fmt: skip
     enc.add_argument("--epochs", type=_int_at_least(1, "--epochs"))
     enc.add_argument("--samples-per-epoch", type=_int_at_least(1, "--samples-per-epoch"))
-    enc.add_argument("--collision", choices=COLLISIONS, default="coacd")
+    enc.add_argument("--seed", type=_int_at_least(0, "--seed"), help="pre-training seed (default: 0)")
+    enc.add_argument("--num-points", type=_int_at_least(1, "--num-points"), help="points per cloud (default: "
+                     "the budget's: 128, or 64 on lite)")  # fmt: skip
+    enc.add_argument("--collision", choices=COLLISIONS, help="default: the budget's (coacd, or convex_hull on lite)")
     enc.add_argument("--threads", type=_int_at_least(1, "--threads"), default=2)
     enc.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto")
     enc.set_defaults(func=run_encoder)
@@ -163,7 +171,11 @@ def run_train(args: argparse.Namespace) -> int:
         objects = _objects(args)
         config = _config(args, len(objects))
         check_inputs(args.variant, objects, config, args.seed, args.encoder, args.task)
-        env_kwargs = easy_kwargs(args.task) if args.easy else None
+        budget = BUDGETS[args.budget]
+        if budget.track is not None and args.task != "rotate":
+            raise ValueError(f"--budget {args.budget} trains the {budget.track} track's task, rotate; drop --task "
+                             f"{args.task}")  # fmt: skip
+        env_kwargs = easy_kwargs(args.task) if args.easy else budget.env_kwargs
     except (ValueError, FileNotFoundError, LookupError) as err:
         return _fail(err)
     label = args.object if args.variant == "oracle" else len(objects)
@@ -175,7 +187,8 @@ def run_train(args: argparse.Namespace) -> int:
     except (ValueError, FileNotFoundError) as err:
         return _fail(err)
     # An oracle is evaluated on its own object; multi-task policies on the held-out split.
-    command = eval_command(run_dir, "test", objects if args.variant == "oracle" else None, args.task)
+    command = eval_command(run_dir, "test", objects if args.variant == "oracle" else None, args.task,
+                           BUDGETS[args.budget].track)  # fmt: skip
     print(f"saved {model}\nevaluate with:\n  {command}")
     return 0
 
@@ -191,7 +204,8 @@ def run_encoder(args: argparse.Namespace) -> int:
     from dexbench.objects import objects_of
 
     try:
-        train_objects = objects_of(list(args.objects)) if args.objects else objects_of("train")
+        lite = args.budget == "lite"
+        train_objects = objects_of(list(args.objects)) if args.objects else objects_of("lite" if lite else "train")
         device = resolve_device(args.device)
         out = Path(args.out)
         if out.exists() and not out.is_dir():
@@ -199,10 +213,13 @@ def run_encoder(args: argparse.Namespace) -> int:
     except (ValueError, LookupError) as err:
         return _fail(err)
     torch.set_num_threads(args.threads)
-    overrides = {k: v for k, v in (("epochs", args.epochs), ("samples_per_epoch", args.samples_per_epoch)) if v}
+    flags = (("epochs", args.epochs), ("samples_per_epoch", args.samples_per_epoch), ("seed", args.seed),
+             ("num_points", args.num_points))  # fmt: skip
+    overrides = {**(LITE_ENCODER if lite else {}), **{k: v for k, v in flags if v is not None}}
     config = dataclasses.replace(EncoderConfig(), **overrides)
     heldout = () if args.objects else objects_of("test")
-    path, metrics = pretrain(train_objects, heldout, out, config, collision=args.collision, device=device)
+    collision = args.collision or ("convex_hull" if lite else "coacd")
+    path, metrics = pretrain(train_objects, heldout, out, config, collision=collision, device=device)
     summary = {k: v for k, v in metrics.items() if k != "history"}
     print(f"saved {path}\n{json.dumps(summary, indent=1)}")
     return 0

@@ -15,6 +15,8 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
+from dexbench.eval.protocol import TRACKS
+
 VARIANTS = ("oracle", "multitask", "geometry")
 DEVICES = ("auto", "cpu", "cuda")
 
@@ -142,6 +144,8 @@ class Budget:
     configs: dict[str, TrainConfig] = field(default_factory=dict)
     multitask_objects: str | tuple[str, ...] = "train"
     description: str = ""
+    env_kwargs: dict[str, Any] | None = None
+    track: str | None = None
 
 
 #: The original code's defaults (``arguments_ddpg.py``); the oracle budget is the paper's 3,400M / 85 = 40M.
@@ -163,6 +167,15 @@ _SMOKE = TrainConfig(
     buffer_per_object=10_000, collision="convex_hull", num_points=32, device="cpu",
 )  # fmt: skip
 
+#: The Lite track's references (``dexbench.eval.protocol.TRACKS["lite"]``): its 10 objects, one episode of each
+#: per cycle, the paper's replay ratio, 3 x 256 networks, 64-point clouds; 100,000 env steps, its whole budget.
+_LITE = TrainConfig(
+    total_env_steps=100_000, rollouts_per_cycle=10, num_envs=10, hidden=(256, 256, 256), buffer_per_object=100_000,
+    collision="convex_hull", num_points=64, checkpoint_every=25_000,
+)  # fmt: skip
+#: The Lite geometry-aware reference's encoder pre-training (``dexbench train encoder --budget lite``).
+LITE_ENCODER = {"samples_per_epoch": 4000, "epochs": 30, "num_points": 64}
+
 
 BUDGETS: dict[str, Budget] = {
     "smoke": Budget(
@@ -182,6 +195,16 @@ BUDGETS: dict[str, Budget] = {
                                     buffer_per_object=100_000)},
         description="a CPU: the paper's scheme and replay ratio with 2 episodes per oracle cycle (one per "
         "object for multi-task) and 3 x 256 networks; 200k steps per oracle, 1M for multi-task.",
+    ),  # fmt: skip
+    "lite": Budget(
+        "lite",
+        {"oracle": _LITE, "multitask": _LITE, "geometry": _LITE},
+        multitask_objects="lite",
+        env_kwargs={"config": dict(TRACKS["lite"]["env_kwargs"]["config"])},
+        track="lite",
+        description="the Lite track: its 10 training objects, its goal range and convex-hull collision, "
+        "100k env steps per run (one episode per object per cycle, replay ratio 22.966, 3 x 256 networks, "
+        "64-point clouds); about 4 min (multi-task) and 25 min (geometry-aware) on 2 CPU cores.",
     ),  # fmt: skip
     "paper": Budget(
         "paper",

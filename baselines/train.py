@@ -318,7 +318,10 @@ def _loop(run_dir: Path, trainer: Any, config: TrainConfig, variant: str, fresh_
         bar.close()
 
 
-def eval_command(run_dir: Path, split: str, objects: Sequence[str] | None = None, task: str = "rotate") -> str:
-    """The ``dexbench eval`` command that puts a trained run on the leaderboard (of ``task``)."""
+def eval_command(run_dir: Path, split: str, objects: Sequence[str] | None = None, task: str = "rotate",
+                 track: str | None = None) -> str:  # fmt: skip
+    """The ``dexbench eval`` command that puts a trained run on the leaderboard (of ``task``, on ``track``)."""
     target = f"--objects {' '.join(objects)}" if objects else f"--split {split}"
-    return f"dexbench eval --policy {Path(run_dir) / 'model.zip'} --task {task} {target} --out results/<name>.json"
+    on_track = f" --track {track}" if track else ""
+    return (f"dexbench eval --policy {Path(run_dir) / 'model.zip'} --task {task}{on_track} {target} "
+            "--out results/<name>.json")  # fmt: skip

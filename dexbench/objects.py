@@ -46,11 +46,19 @@ TEST_OBJECTS: tuple[str, ...] = (
     "g_cups", "l_lego_duplo", "bowl", "door_knob", "mustard_bottle", "plum",
 )
 
+#: The Lite track's 10 training objects: the 85 training objects sorted by elongation (longest over shortest
+#: extent of the scaled mesh, ties by name), taken at 10 evenly spaced ranks (0, 9, 19, ..., 84), so that they run
+#: from round (can, ratio 1.0) to thin (knife, 15.0). Frozen: the Lite track's version names this list.
+LITE_TRAIN_OBJECTS: tuple[str, ...] = (
+    "can", "k_lego_duplo", "f_lego_duplo", "peach", "rubber_duck", "elephant", "i_toy_airplane", "camera",
+    "banana", "knife",
+)  # fmt: skip
+
 #: All 114 benchmark objects, sorted by name.
 ALL_OBJECTS: tuple[str, ...] = tuple(sorted(TRAIN_OBJECTS + TEST_OBJECTS))
 
 SPLITS: Mapping[str, tuple[str, ...]] = MappingProxyType(
-    {"train": TRAIN_OBJECTS, "test": TEST_OBJECTS, "all": ALL_OBJECTS}
+    {"train": TRAIN_OBJECTS, "test": TEST_OBJECTS, "all": ALL_OBJECTS, "lite": LITE_TRAIN_OBJECTS}
 )
 
 #: Object names: the asset pipeline's rule (1-64 of ``[a-z0-9_]``; use with ``fullmatch``).
@@ -181,7 +189,7 @@ def get_object(name: str) -> ObjectSpec:
 
 
 def objects_of(split_or_names: str | tuple[str, ...] | list[str]) -> tuple[str, ...]:
-    """Object names of a split name (``train``, ``test``, ``all``) or of an explicit list (validated)."""
+    """Object names of a split name (``train``, ``test``, ``all``, ``lite``) or of an explicit list (validated)."""
     if isinstance(split_or_names, str):
         if split_or_names in SPLITS:
             return SPLITS[split_or_names]

@@ -133,14 +133,16 @@ def test_build_out_into_a_file_path_is_an_error(tmp_path, root, capsys):
 
 def test_one_table_per_task_and_track(tmp_path, root, per_object, monkeypatch):
     from dexbench.eval.leaderboard import entry_name, table_title
-    from dexbench.eval.protocol import TRACKS
+    from dexbench.eval.protocol import TRACKS, track_offers
     from dexbench.tasks import TASKS
 
     empty = build_table(root / "entries")
     for family in TASKS:
         for track in TRACKS:
-            assert f"## {table_title(family, track)}" in empty
-            assert f"No entries yet for the {family} task on the {track} track." in empty
+            assert (f"## {table_title(family, track)}" in empty) == track_offers(track, family)
+            assert (f"No entries yet for the {family} task on the {track} track." in empty) == track_offers(
+                track, family)  # fmt: skip
+    assert f"## {table_title('rotate', 'lite')}" in empty and not track_offers("lite", "reorient")
     assert empty.index("DexRotate") < empty.index("DexReorient")  # in the order of TASKS
     _no_split_rule(monkeypatch)
     monkeypatch.setattr("dexbench.eval.leaderboard.is_default_protocol", lambda *a: True)
@@ -157,7 +159,7 @@ def test_one_table_per_task_and_track(tmp_path, root, per_object, monkeypatch):
     rotate_part, reorient_part = table.split(f"## {table_title('reorient', 'full')}")
     assert "| 1 | zero |" in rotate_part and "`zero--test.json`" in rotate_part
     assert "| 1 | zero |" in reorient_part and "`zero--reorient-test.json`" in reorient_part
-    assert "No entries yet" not in table
+    assert "No entries yet for the rotate task on the full" not in table and "reorient task" not in table
 
 
 def test_committed_entries_build(capsys):
@@ -183,7 +185,8 @@ def test_a_past_env_version_validates_but_is_never_ranked(tmp_path, per_object, 
     from dexbench.eval.leaderboard import is_ranked, superseded
 
     monkeypatch.setattr("dexbench.eval.leaderboard.is_default_protocol", lambda *a: True)
-    monkeypatch.setattr("dexbench.eval.leaderboard.RANKED_SPLITS", ("custom",))  # only the version decides
+    # only the version decides
+    monkeypatch.setattr("dexbench.eval.leaderboard.ranked_splits", lambda track: ("custom",))
     doc = json.loads(_write(tmp_path, per_object, "zero").read_text())
     assert superseded(doc) is None and is_ranked(doc)
     old = copy.deepcopy(doc)

@@ -29,7 +29,7 @@ from dexbench.eval.harness import EvalSettings
 from dexbench.eval.outputs import check_out_path, is_stdout, write_output
 from dexbench.eval.policy import load_policy_factory, model_sha256, policy_files
 from dexbench.eval.progress import progress_path
-from dexbench.eval.protocol import episode_seeds
+from dexbench.eval.protocol import DEFAULT_TRACK, TRACKS, episode_seeds, track_offers, training_issues
 from dexbench.eval.results import MethodInfo, RunRecord, build_result
 from dexbench.eval.validation import ResultValidationError, validate_result
 from dexbench.objects import SPLITS
@@ -57,6 +57,7 @@ class EvalRequest:
     out: Path
     progress_file: Path | None
     inputs: tuple[Path, ...] = ()
+    track: str = DEFAULT_TRACK
     #: Where a setting came from, by result field (``episodes_per_object``, ``max_steps``, ``env_kwargs.<key>``).
     sources: dict[str, str] = field(default_factory=dict)
 
@@ -99,8 +100,18 @@ def _task(args: argparse.Namespace, card: PolicyCard | None) -> str:
     return task
 
 
+def _track_settings(track: str) -> EvalSettings:
+    """The track's evaluation settings (those of a policy without a card)."""
+    spec = TRACKS[track]
+    kwargs = dict(spec["env_kwargs"])
+    return EvalSettings(episodes=spec["episodes"], max_steps=spec["max_steps"], collision=kwargs.pop("collision"),
+                        env_kwargs=kwargs)  # fmt: skip
+
+
 def _settings(args: argparse.Namespace, card: PolicyCard | None) -> EvalSettings:
-    settings = EvalSettings.from_card(card) if card else EvalSettings()
+    track = getattr(args, "track", DEFAULT_TRACK)
+    base = _track_settings(track)
+    settings = EvalSettings.from_card(card, episodes=base.episodes, max_steps=base.max_steps) if card else base
     flags = (("collision", args.collision), ("episodes", args.episodes), ("max_steps", args.max_steps))
     overrides: dict[str, Any] = {"task": _task(args, card), **{k: v for k, v in flags if v is not None}}
     observation = args.observation or settings.observation
@@ -189,6 +200,20 @@ def _runs(args: argparse.Namespace, cards: list[PolicyCard | None]) -> list[RunR
     return runs
 
 
+def check_track(track: str, task: str, method: MethodInfo, runs: list[RunRecord]) -> None:
+    """Refuse an evaluation for a task ``track`` has no table for, or training that breaks its rules.
+
+    The rules: the training objects and the env-step budget; the error is one line naming the rule.
+    """
+    if not track_offers(track, task):
+        offered = ", ".join(TRACKS[track]["tasks"])
+        raise ValueError(f"--track {track} ranks the {offered} task only; evaluate task {task!r} on another track")
+    issues = training_issues(track, method.training_objects, [run.training_env_steps for run in runs])
+    if issues:
+        raise ValueError(f"--track {track}: the declared training does not fit the track: {'; '.join(issues)} "
+                         "(from the policy cards, or --training-objects / --training-env-steps)")  # fmt: skip
+
+
 def _inputs(policies: list[str]) -> tuple[Path, ...]:
     """Every file the evaluation reads (models, cards, normaliser statistics, factory code)."""
     return tuple(path for spec in policies for path in policy_files(spec))
@@ -203,7 +228,7 @@ def _preview(request: EvalRequest) -> None:
              "episode_seeds": episode_seeds(name, request.settings.episodes),
              "runs": [{"run": r, **unit} for r in range(len(request.runs))]}]  # fmt: skip
     doc = build_result(mock, request.settings, split="custom", method=request.method, runs=request.runs,
-                       compute_notes=request.compute_notes, command=request.command)  # fmt: skip
+                       compute_notes=request.compute_notes, command=request.command, track=request.track)  # fmt: skip
     try:
         validate_result(doc, "the result")
     except ResultValidationError as err:
@@ -213,8 +238,8 @@ def _preview(request: EvalRequest) -> None:
 
 
 def _sources(args: argparse.Namespace, card: PolicyCard | None) -> dict[str, str]:
-    """Where each setting of the evaluation came from: its flag, else the policy card, else the protocol."""
-    fallback = "from the policy card" if card else "the protocol's default"
+    """Where each setting of the evaluation came from: its flag, else the policy card, else the track."""
+    fallback = "from the policy card" if card else "the track's default"
     out = {"episodes_per_object": "from --episodes" if args.episodes is not None else fallback,
            "max_steps": "from --max-steps" if args.max_steps is not None else fallback,
            "env_kwargs.collision": "from --collision" if args.collision is not None else fallback}  # fmt: skip
@@ -233,8 +258,8 @@ def unranked_reasons(doc: dict[str, Any], sources: dict[str, str] | None = None)
     The verdict is :func:`dexbench.eval.leaderboard.is_ranked`'s; the reasons name what differs from the track's
     settings (:data:`dexbench.eval.protocol.TRACKS`) and, with ``sources``, where each differing setting came from.
     """
-    from dexbench.eval.leaderboard import RANKED_SPLITS, is_ranked, superseded
-    from dexbench.eval.protocol import TRACKS
+    from dexbench.eval.leaderboard import declared_training_issues, is_ranked, ranked_splits, superseded
+    from dexbench.eval.protocol import TRACKS, track_offers
     from dexbench.eval.validation import result_track
 
     if is_ranked(doc):
@@ -243,9 +268,13 @@ def unranked_reasons(doc: dict[str, Any], sources: dict[str, str] | None = None)
     track = result_track(doc)
     spec, ev, split = TRACKS[track], doc["evaluation"], doc["task"]["split"]
     reasons = []
-    if split not in RANKED_SPLITS:
-        reasons.append(f"split={split}, an object list (the {track} track ranks the {', '.join(RANKED_SPLITS)} "
-                       "splits)")  # fmt: skip
+    if split not in ranked_splits(track):
+        kind = "an object list" if split == "custom" else "a split"
+        reasons.append(f"split={split}, {kind} the {track} track does not rank (it ranks the "
+                       f"{', '.join(ranked_splits(track))} splits)")  # fmt: skip
+    if not track_offers(track, doc["task"]["family"]):
+        reasons.append(f"the {track} track has no table for task {doc['task']['family']!r}")
+    reasons.extend(declared_training_issues(doc))
     old = superseded(doc)
     if old:
         reasons.append(old)
@@ -288,6 +317,9 @@ def prepare_request(args: argparse.Namespace, objects: tuple[str, ...]) -> EvalR
     notes = _one_line("--compute-notes", args.compute_notes, MAX_NOTES)
     cards = _cards(list(args.policy))
     method = _method(args, cards)
+    settings, runs = _settings(args, cards[0]), _runs(args, cards)
+    track = getattr(args, "track", DEFAULT_TRACK)
+    check_track(track, settings.task, method, runs)
     inputs = _inputs(list(args.policy))
     progress = None if is_stdout(out) else progress_path(out)
     check_out_path(out, inputs=inputs)
@@ -296,7 +328,7 @@ def prepare_request(args: argparse.Namespace, objects: tuple[str, ...]) -> EvalR
     command = args.command_line if args.command_line is not None else "dexbench " + shlex.join(args.argv)
     request = EvalRequest(
         policies=list(args.policy), objects=objects, split="custom" if args.objects else args.split,
-        settings=_settings(args, cards[0]), method=method, runs=_runs(args, cards),
+        settings=settings, method=method, runs=runs, track=track,
         command=_one_line("the command line", command, MAX_COMMAND),
         compute_notes=notes, out=out, progress_file=progress, inputs=inputs, sources=_sources(args, cards[0]),
     )  # fmt: skip
@@ -308,7 +340,7 @@ def write_request_result(request: EvalRequest, per_object: list[dict[str, Any]],
     """Build, validate and atomically write the result; drop the progress file; print a one-line summary."""
     episodes = len(request.objects) * len(request.runs) * request.settings.episodes
     doc = build_result(per_object, request.settings, split=request.split, method=request.method, runs=request.runs,
-                       compute_notes=request.compute_notes, command=request.command,
+                       compute_notes=request.compute_notes, command=request.command, track=request.track,
                        timing={"wall_s": wall, "episodes_per_s": episodes / max(wall, 1e-9), "jobs": jobs})  # fmt: skip
     validate_result(doc, str(request.out))  # never write a file the leaderboard would refuse
     write_output(request.out, json.dumps(doc, indent=1, allow_nan=False) + "\n", inputs=request.inputs)

@@ -17,14 +17,21 @@ from collections import Counter
 from pathlib import Path
 from typing import Any
 
-from dexbench.eval.protocol import DEFAULT_TRACK, PROTOCOL_MUJOCO, TRACKS, is_default_protocol
+from dexbench.eval.protocol import (
+    BOOTSTRAP,
+    DEFAULT_TRACK,
+    PROTOCOL_MUJOCO,
+    TRACKS,
+    is_default_protocol,
+    track_offers,
+    training_issues,
+)
 from dexbench.eval.results import write_json_atomic
 from dexbench.eval.validation import ResultValidationError, load_result, result_task, result_track
 from dexbench.tasks import DEFAULT_TASK, TASKS
 
 #: The leaderboard folder, relative to the working directory (a checkout's root); entries in ``entries/``.
 DEFAULT_ROOT = Path("leaderboard")
-RANKED_SPLITS = ("train", "test", "all")
 _MARKDOWN_SPECIALS = re.compile(r"([\\`*_\[\]|~])")
 #: Longest text of one table cell (longer text is cut, with an ellipsis).
 MAX_CELL = 120
@@ -65,13 +72,29 @@ def table_key(doc: dict[str, Any]) -> tuple[str, str]:
     return doc["task"]["family"], result_track(doc)
 
 
+def ranked_splits(track: str) -> tuple[str, ...]:
+    """The splits ``track`` ranks (the full track: train, test, all; Lite: test and its training objects)."""
+    return tuple(TRACKS[track]["ranked_splits"])
+
+
+def declared_training_issues(doc: dict[str, Any]) -> list[str]:
+    """Why a result's declared training breaks its track's rules (:func:`~dexbench.eval.protocol.training_issues`)."""
+    steps = [run["training_env_steps"] for run in doc["runs"]]
+    return training_issues(result_track(doc), doc["method"]["training_objects"], steps)
+
+
 def is_ranked(doc: dict[str, Any]) -> bool:
-    """A split result on its task's current env version, under its track's settings (episodes, steps, env kwargs)."""
-    ev = doc["evaluation"]
+    """A result its track ranks: a ranked split, current env version, the track's settings, training in its rules.
+
+    The settings are the track's episodes, steps and env kwargs; the rules its training objects and budget.
+    """
+    ev, track = doc["evaluation"], result_track(doc)
     return (
-        doc["task"]["split"] in RANKED_SPLITS
+        doc["task"]["split"] in ranked_splits(track)
+        and track_offers(track, doc["task"]["family"])
         and not superseded(doc)
-        and is_default_protocol(ev["episodes_per_object"], ev["max_steps"], ev["env_kwargs"], result_track(doc))
+        and is_default_protocol(ev["episodes_per_object"], ev["max_steps"], ev["env_kwargs"], track)
+        and not declared_training_issues(doc)
     )
 
 
@@ -117,6 +140,7 @@ def _entries(entries_dir: Path) -> list[tuple[Path, dict[str, Any]]]:
 
 def results_identity(doc: dict[str, Any]) -> Any:
     """The raw results of a file in a form that ignores run order and object order (what duplicates share)."""
+
     def unit(u: dict[str, Any]) -> tuple[Any, ...]:
         return (u["episodes"], u["successes"], u["successes_any_step"], u["drops"], tuple(u["final_rotation_error"]))
 
@@ -252,9 +276,9 @@ def _group_methods(docs: list[tuple[Path, dict[str, Any]]]) -> list[dict[str, An
 
 RANKED_HEADER = (
     "| rank | method | algorithm | observation | held-out IQM [95% CI] | held-out mean [95% CI] "
-    "| train IQM [95% CI] | held-out drop rate | training env steps per run | runs x episodes | engine, assets "
-    "| entries |\n"
-    "|---:|---|---|---|---|---|---|---|---:|---|---|---|\n"
+    "| train IQM [95% CI] | gap (train - held-out IQM) | held-out drop rate | training env steps per run "
+    "| runs x episodes | engine, assets | entries |\n"
+    "|---:|---|---|---|---|---|---|---:|---|---:|---|---|---|\n"
 )
 #: The engine cell of a result run on the protocol's engine and assets.
 SAME_ENGINE = "protocol"
@@ -265,18 +289,58 @@ def _engine_cell(paths: list[Path], notes: dict[Path, str]) -> str:
     return escape_cell("; ".join(texts)) if texts else SAME_ENGINE
 
 
-def _ranked_row(rank: int, row: dict[str, Any], notes: dict[Path, str] | None = None) -> str:
-    test, train = row["splits"].get("test"), row["splits"].get("train")
+def _gap(test: dict[str, Any] | None, train: dict[str, Any] | None) -> str:
+    if not (test and train):
+        return "-"
+    iqms = [doc["aggregates"]["final_success"]["iqm"]["estimate"] for doc in (train, test)]
+    gap = iqms[0] - iqms[1]
+    return f"{gap:+.3f}"
+
+
+def _ranked_row(
+    rank: int, row: dict[str, Any], notes: dict[Path, str] | None = None, track: str = DEFAULT_TRACK
+) -> str:
+    test, train = row["splits"].get("test"), row["splits"].get(TRACKS[track]["train_split"])
     any_doc = test or train or next(iter(row["splits"].values()))
     cells = [str(rank), escape_cell(row["method"]["name"]), escape_cell(row["method"]["algorithm"]),
              escape_cell(row["method"]["observation"]),
              _fmt_ci(test["aggregates"]["final_success"]["iqm"]) if test else "-",
              _fmt_ci(test["aggregates"]["final_success"]["mean"]) if test else "-",
-             _fmt_ci(train["aggregates"]["final_success"]["iqm"]) if train else "-",
+             _fmt_ci(train["aggregates"]["final_success"]["iqm"]) if train else "-", _gap(test, train),
              f"{test['aggregates']['drop_rate']['mean']['estimate']:.3f}" if test else "-",
              _env_steps(any_doc), _runs_episodes(any_doc), _engine_cell(row["paths"], notes or {}),
              ", ".join(f"`{escape_cell(f)}`" for f in sorted(row["files"]))]  # fmt: skip
     return "| " + " | ".join(cells) + " |\n"
+
+
+def improvement_table(rows: list[dict[str, Any]]) -> str:
+    """Markdown: rliable's probability of improvement P(row > column) on the held-out objects.
+
+    One row and column per ranked method with held-out results; empty text for fewer than two.
+    """
+    from dexbench.eval.aggregates import score_matrix
+    from dexbench.eval.stats import probability_of_improvement
+
+    tested = [(row["method"]["name"], row["splits"]["test"]) for row in rows if "test" in row["splits"]]
+    if len(tested) < 2:
+        return ""
+    scores = {name: score_matrix(doc["results"]) for name, doc in tested}
+    names = [escape_cell(name) for name, _ in tested]
+    text = ("\nProbability of improvement on the held-out objects, P(row > column) [95% CI] (rliable: per object, "
+            "the share of run pairs where the row's run scores higher, ties one half, averaged over objects; "
+            "stratified bootstrap of the runs):\n\n")  # fmt: skip
+    text += "| P(row > column) | " + " | ".join(names) + " |\n|---|" + "---|" * len(names) + "\n"
+    for name, _ in tested:
+        cells = []
+        for other, _ in tested:
+            if other == name:
+                cells.append("-")
+                continue
+            ci = probability_of_improvement(scores[name], scores[other], reps=BOOTSTRAP["reps"],
+                                            level=BOOTSTRAP["level"], seed=BOOTSTRAP["seed"])  # fmt: skip
+            cells.append(f"{ci.estimate:.2f} [{ci.low:.2f}, {ci.high:.2f}]")
+        text += f"| {escape_cell(name)} | " + " | ".join(cells) + " |\n"
+    return text
 
 
 UNRANKED_HEADER = (
@@ -327,7 +391,9 @@ def _section_body(family: str, track: str, docs: list[tuple[Path, dict[str, Any]
     text = ""
     if ranked:
         text += RANKED_HEADER
-        text += "".join(_ranked_row(rank, row, notes) for rank, row in enumerate(_group_methods(ranked), start=1))
+        rows = _group_methods(ranked)
+        text += "".join(_ranked_row(rank, row, notes, track) for rank, row in enumerate(rows, start=1))
+        text += improvement_table(rows)
     else:
         text += "No ranked entries yet (every entry below uses a custom object list or non-default settings).\n"
     if unranked:
@@ -339,7 +405,7 @@ def build_sections(entries_dir: Path | None = None) -> list[tuple[tuple[str, str
     """``((task family, track), heading, Markdown body)`` of every table, in the order of ``TASKS`` and ``TRACKS``."""
     entries_dir = Path(entries_dir) if entries_dir is not None else entries_folder(DEFAULT_ROOT)
     groups: dict[tuple[str, str], list[tuple[Path, dict[str, Any]]]] = {
-        (family, track): [] for family in TASKS for track in TRACKS
+        (family, track): [] for family in TASKS for track in TRACKS if track_offers(track, family)
     }
     docs = _entries(entries_dir)
     _check_no_duplicates(docs)

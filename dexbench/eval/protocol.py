@@ -12,6 +12,8 @@ import copy
 import zlib
 from typing import Any
 
+from dexbench.objects import LITE_TRAIN_OBJECTS, SPLITS
+
 #: The protocol version written into new results.
 PROTOCOL_VERSION = 1
 #: Episodes per object for each training run (the paper: 425 = 85 x 5 and 145 = 29 x 5 episodes).
@@ -29,11 +31,25 @@ PROTOCOLS: dict[int, dict[str, Any]] = {
     },
 }
 BOOTSTRAP: dict[str, Any] = PROTOCOLS[PROTOCOL_VERSION]["bootstrap"]
-#: Leaderboard tracks by name: what each one ranks (its episodes per object, steps and env settings).
+#: The Lite track's env settings: the original's collision (convex hull of the whole mesh: no CoACD to prepare)
+#: and a short turn of 0.3-0.5 rad from yaw 0, the goal range a DDPG+HER learner solves within its budget.
+LITE_ENV_KWARGS: dict[str, Any] = {
+    "collision": "convex_hull", "config": {"init_yaw_range": [0.0, 0.0], "goal_yaw_range": [0.3, 0.5]},
+}  # fmt: skip
+#: Leaderboard tracks by name: what each one ranks (its episodes per object, steps and env settings, the task
+#: families and splits it ranks) and, where it has them, its training rules: the objects a ranked run may train
+#: on (``training_objects``) and its env-step budget (``max_training_env_steps``, per run, every env step the
+#: policy and any pre-trained part of it saw). ``train_split`` is the split of a method's training objects, whose
+#: result gives the table's train column and generalisation gap. ``version`` names the track's definition:
+#: changing any value of a track is a new version.
 TRACKS: dict[str, dict[str, Any]] = {
-    "full": dict(title="full protocol", episodes=DEFAULT_EPISODES, max_steps=DEFAULT_MAX_STEPS,
-                 env_kwargs=DEFAULT_ENV_KWARGS),
-}
+    "full": dict(title="full protocol", version=1, episodes=DEFAULT_EPISODES, max_steps=DEFAULT_MAX_STEPS,
+                 env_kwargs=DEFAULT_ENV_KWARGS, tasks=None, ranked_splits=("train", "test", "all"),
+                 train_split="train", training_objects=None, max_training_env_steps=None),
+    "lite": dict(title="Lite", version=1, episodes=DEFAULT_EPISODES, max_steps=DEFAULT_MAX_STEPS,
+                 env_kwargs=LITE_ENV_KWARGS, tasks=("rotate",), ranked_splits=("test", "lite"), train_split="lite",
+                 training_objects=LITE_TRAIN_OBJECTS, max_training_env_steps=100_000),
+}  # fmt: skip
 #: The track of a result that names none.
 DEFAULT_TRACK = "full"
 #: The engine the protocol's numbers come from. A result reproduces a ranked entry exactly only with the same
@@ -59,6 +75,31 @@ def policy_seed(run: int, object_name: str) -> int:
 def protocol_record(version: int = PROTOCOL_VERSION) -> dict[str, Any]:
     """The ``protocol`` block of a result file."""
     return copy.deepcopy({"version": version, **PROTOCOLS[version]})  # never hand out the protocol's own dicts
+
+
+def track_offers(track: str, family: str) -> bool:
+    """Whether ``track`` has a table for task ``family``."""
+    tasks = TRACKS[track]["tasks"]
+    return tasks is None or family in tasks
+
+
+def training_issues(track: str, training_objects: str | list[str], env_steps: list[int]) -> list[str]:
+    """Why a method's declared training does not fit ``track``'s rules (empty when it fits).
+
+    ``training_objects``: a split name, ``none`` or object names; ``env_steps``: each run's training env steps.
+    """
+    spec, out = TRACKS[track], []
+    allowed = spec["training_objects"]
+    if allowed is not None and training_objects != "none":
+        names = SPLITS[training_objects] if isinstance(training_objects, str) else training_objects
+        extra = sorted(set(names) - set(allowed))
+        if extra:
+            shown = ", ".join(extra[:3]) + (f" and {len(extra) - 3} more" if len(extra) > 3 else "")
+            out.append(f"trained on {shown}, outside the {track} track's {len(allowed)} training objects")
+    budget = spec["max_training_env_steps"]
+    if budget is not None and any(steps > budget for steps in env_steps):
+        out.append(f"a run trained {max(env_steps):,} env steps (the {track} track allows {budget:,})")
+    return out
 
 
 def is_default_protocol(episodes: int, max_steps: int, env_kwargs: dict[str, Any], track: str = DEFAULT_TRACK) -> bool:

@@ -102,3 +102,39 @@ def stratified_bootstrap_ci(
     alpha = (1.0 - level) / 2.0
     low, high = np.percentile(stats, [100 * alpha, 100 * (1 - alpha)])
     return Interval(metric(scores), float(low), float(high))
+
+
+def _improvement(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """P(X > Y) of stacks ``(..., n_x, n_tasks)`` and ``(..., n_y, n_tasks)``, averaged over tasks.
+
+    Per task: the share of run pairs where X beats Y, ties counting one half.
+    """
+    wins = (x[..., :, None, :] > y[..., None, :, :]) + 0.5 * (x[..., :, None, :] == y[..., None, :, :])
+    return wins.mean(axis=(-3, -2)).mean(axis=-1)
+
+
+def probability_of_improvement(
+    x: np.ndarray,
+    y: np.ndarray,
+    reps: int = DEFAULT_REPS,
+    level: float = DEFAULT_LEVEL,
+    seed: int = DEFAULT_SEED,
+) -> Interval:
+    """Rliable's probability of improvement P(X > Y) with its stratified-bootstrap percentile CI.
+
+    ``x``: ``(n_x, n_tasks)`` and ``y``: ``(n_y, n_tasks)`` score matrices of two methods on the same tasks. Per
+    task, P(X_m > Y_m) is the Mann-Whitney statistic over run pairs (ties one half); the estimate averages it over
+    tasks. The bootstrap resamples each method's runs with replacement, independently within each task.
+    """
+    x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
+    if x.ndim != 2 or y.ndim != 2 or 0 in x.shape or 0 in y.shape or x.shape[1] != y.shape[1]:
+        raise ValueError(f"x and y must be non-empty (n_runs, n_tasks) matrices on the same tasks, got shapes "
+                         f"{x.shape} and {y.shape}")  # fmt: skip
+    rng = np.random.default_rng(seed)
+    cols = np.arange(x.shape[1])
+    rows_x = rng.integers(0, x.shape[0], size=(reps, x.shape[0], x.shape[1]))
+    rows_y = rng.integers(0, y.shape[0], size=(reps, y.shape[0], y.shape[1]))
+    stats = _improvement(x[rows_x, cols], y[rows_y, cols])
+    alpha = (1.0 - level) / 2.0
+    low, high = np.percentile(stats, [100 * alpha, 100 * (1 - alpha)])
+    return Interval(float(_improvement(x, y)), float(low), float(high))

@@ -23,7 +23,7 @@ import numpy as np
 
 from dexbench.eval.aggregates import compute_aggregates, object_summary
 from dexbench.eval.card import PolicyCardError, check_json_value, strict_json_loads
-from dexbench.eval.protocol import DEFAULT_TRACK, PROTOCOLS, TRACKS, episode_seeds, protocol_record
+from dexbench.eval.protocol import DEFAULT_TRACK, PROTOCOLS, TRACKS, episode_seeds, protocol_record, track_offers
 from dexbench.eval.schema import SCHEMA_VERSION, UPGRADABLE_VERSIONS, objects_sha256, result_schema, upgrade_result
 from dexbench.objects import SPLITS, UnknownObjectError, get_object
 from dexbench.tasks import TASKS, TaskSpec
@@ -143,6 +143,9 @@ def rule_versions(doc: dict[str, Any]) -> list[Issue]:
                             f"{task.id_prefix} v{version} does not exist (known: {list(KNOWN_ENV_VERSIONS[family])})"))
     if track not in TRACKS:
         issues.append(Issue("$.track", "known track", f"unknown track {track!r} (known: {list(TRACKS)})"))
+    elif task is not None and not track_offers(track, family):
+        issues.append(Issue("$.track", "a track of the task", f"the {track} track has no table for task "
+                            f"{family!r} (it ranks {list(TRACKS[track]['tasks'])})"))  # fmt: skip
     protocol = doc["protocol"]
     if protocol["version"] not in PROTOCOLS or protocol != protocol_record(protocol["version"]):
         issues.append(Issue("$.protocol", "the protocol's fixed statistics",
