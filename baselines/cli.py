@@ -96,6 +96,17 @@ def register(subparsers: Any) -> None:
         p.add_argument("--clean", action="store_true",
                        help="not the original's quirks: each episode stored once, a one-output critic and eval-mode "
                        "PointNet batch norm (geometry); CoACD collision on the paper budget")  # fmt: skip
+    sw = sub.add_parser("sweep", help="run a grid of trainings (method x seed x objects) on submitit, then evaluate")
+    sw.add_argument("spec", help="sweep spec (TOML, format dexbench-sweep/1; see baselines/sweeps/)")
+    sw.add_argument("--out", help="sweep folder (default sweeps/<spec name>); a re-run continues it")
+    sw.add_argument("--executor", choices=("local", "slurm", "debug"), default="local",
+                    help="submitit executor: local processes (default), Slurm, or this process (debug)")  # fmt: skip
+    sw.add_argument("--max-parallel", type=_int_at_least(1, "--max-parallel"),
+                    help="jobs at once on the local executor (default: cores / resources.cpus_per_job)")  # fmt: skip
+    sw.add_argument("--eval-jobs", type=_int_at_least(1, "--eval-jobs"), help="evaluation workers (default: the "
+                    "spec's eval_jobs)")  # fmt: skip
+    sw.add_argument("--dry-run", action="store_true", help="print the jobs and the compute they need; run nothing")
+    sw.set_defaults(func=run_sweep_command)
     enc = sub.add_parser("encoder", help="pre-train the PointNet encoder on the training objects")
     enc.add_argument("--out", default="runs/encoder")
     enc.add_argument("--budget", choices=("paper", "lite"), default="paper",
@@ -108,7 +119,7 @@ def register(subparsers: Any) -> None:
     enc.add_argument("--samples-per-epoch", type=_int_at_least(1, "--samples-per-epoch"))
     enc.add_argument("--seed", type=_int_at_least(0, "--seed"), help="pre-training seed (default: 0)")
     enc.add_argument("--num-points", type=_int_at_least(1, "--num-points"), help="points per cloud (default: "
-                     "the budget's: 128, or 64 on lite)")  # fmt: skip
+                     "the budget's: 128, or 16 on lite)")  # fmt: skip
     enc.add_argument("--collision", choices=COLLISIONS, help="default: the budget's (coacd, or convex_hull on lite)")
     enc.add_argument("--threads", type=_int_at_least(1, "--threads"), default=2)
     enc.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto")
@@ -190,6 +201,30 @@ def run_train(args: argparse.Namespace) -> int:
     command = eval_command(run_dir, "test", objects if args.variant == "oracle" else None, args.task,
                            BUDGETS[args.budget].track)  # fmt: skip
     print(f"saved {model}\nevaluate with:\n  {command}")
+    return 0
+
+
+def run_sweep_command(args: argparse.Namespace) -> int:
+    """``dexbench train sweep``: check the spec, then the dry run or the sweep."""
+    from baselines.sweep import SweepSpecError, estimate, format_estimate, load_spec, parallel_default, run_sweep
+
+    try:
+        spec = load_spec(args.spec)
+        out = Path(args.out or f"sweeps/{spec.name}")
+        if out.exists() and not out.is_dir():
+            raise ValueError(f"--out {out} is a file; choose a folder")
+        if args.executor == "slurm" and not args.dry_run and importlib.util.find_spec("submitit") is None:
+            raise ValueError("--executor slurm needs submitit (pip install submitit)")
+    except (SweepSpecError, ValueError) as err:
+        return _fail(err)
+    if args.dry_run:
+        print(format_estimate(spec, estimate(spec)))
+        return 0
+    if importlib.util.find_spec("submitit") is None:
+        return _fail(ValueError("train sweep needs submitit: pip install 'dexbench[train]'"))
+    results = run_sweep(spec, out, args.executor, args.max_parallel or parallel_default(spec), args.eval_jobs)
+    for path in results:
+        print(path)
     return 0
 
 

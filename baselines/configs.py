@@ -168,13 +168,15 @@ _SMOKE = TrainConfig(
 )  # fmt: skip
 
 #: The Lite track's references (``dexbench.eval.protocol.TRACKS["lite"]``): its 10 objects, one episode of each
-#: per cycle, the paper's replay ratio, 3 x 256 networks, 64-point clouds; 100,000 env steps, its whole budget.
+#: per cycle, the paper's replay ratio, 3 x 256 networks; 100,000 env steps, its whole budget. The geometry-aware
+#: reference sees 16-point clouds (the original: 128): its frozen PointNet runs on every sampled transition, 2.3M
+#: of them at this replay ratio, and 16 points is what fits in the track's hour on 2 CPU cores.
 _LITE = TrainConfig(
     total_env_steps=100_000, rollouts_per_cycle=10, num_envs=10, hidden=(256, 256, 256), buffer_per_object=100_000,
     collision="convex_hull", num_points=64, checkpoint_every=25_000,
 )  # fmt: skip
 #: The Lite geometry-aware reference's encoder pre-training (``dexbench train encoder --budget lite``).
-LITE_ENCODER = {"samples_per_epoch": 4000, "epochs": 30, "num_points": 64}
+LITE_ENCODER = {"samples_per_epoch": 4000, "epochs": 30, "num_points": 16}
 
 
 BUDGETS: dict[str, Budget] = {
@@ -198,13 +200,13 @@ BUDGETS: dict[str, Budget] = {
     ),  # fmt: skip
     "lite": Budget(
         "lite",
-        {"oracle": _LITE, "multitask": _LITE, "geometry": _LITE},
+        {"oracle": _LITE, "multitask": _LITE, "geometry": _LITE.replace(num_points=16)},
         multitask_objects="lite",
         env_kwargs={"config": dict(TRACKS["lite"]["env_kwargs"]["config"])},
         track="lite",
         description="the Lite track: its 10 training objects, its goal range and convex-hull collision, "
         "100k env steps per run (one episode per object per cycle, replay ratio 22.966, 3 x 256 networks, "
-        "64-point clouds); about 4 min (multi-task) and 25 min (geometry-aware) on 2 CPU cores.",
+        "16-point clouds); about 4 min (multi-task) and 25 min (geometry-aware) on 2 CPU cores.",
     ),  # fmt: skip
     "paper": Budget(
         "paper",

@@ -1,10 +1,11 @@
 """The training run folder's metadata file, ``run.json`` (format ``dexbench-run/1``).
 
-A run folder (what ``dexbench train`` writes) holds ``run.json``, ``progress.csv``, ``checkpoints/`` (``latest.zip``,
-``replay.npz``, ``state.json``), the final ``model.zip`` and its policy card. ``run.json`` is the folder's versioned
-record: ``format``, ``task``, ``variant``, ``objects``, ``seed``, ``budget``, ``config`` (a
-:class:`~baselines.configs.TrainConfig` dict), ``encoder``, ``finetune`` and ``env_kwargs``. ``--resume`` reads it
-and refuses a run that would continue with another task, variant, objects, seed or hyperparameters.
+A run folder (what ``dexbench train`` writes) holds ``run.json``, ``progress.csv``, ``checkpoints/``
+(``latest-<cycle>.zip``, ``replay-<cycle>.npz``, ``state.json`` naming them), the final ``model.zip`` and its policy
+card. ``run.json`` is the folder's versioned record: ``format``, ``task``, ``variant``, ``objects``, ``seed``,
+``budget``, ``config`` (a :class:`~baselines.configs.TrainConfig` dict), ``encoder``, ``finetune`` and
+``env_kwargs``. ``--resume`` reads it and refuses a run that would continue with another task, variant, objects,
+seed or hyperparameters.
 
 Folders written before run folders were versioned have no ``format`` key: they are read as version 1 of the rotate
 task (the only one then), and ``--resume`` writes the key.

@@ -1,10 +1,10 @@
 """Training entry points of the three methods, with run folders, progress, checkpoints and resume.
 
 A run folder holds ``run.json`` (format ``dexbench-run/1``, :mod:`baselines.run_folder`: task, variant, objects,
-seed, config), ``progress.csv`` (one row per cycle),
-``checkpoints/`` (``latest.zip`` model + normaliser, ``replay.npz`` episodes, ``state.json`` counters; every
-``checkpoint_every`` env steps; ``resume`` continues from them), and the final ``model.zip`` with the policy card
-``dexbench_policy.json`` beside it (how ``dexbench eval`` loads and feeds the policy).
+seed, config), ``progress.csv`` (one row per cycle), ``checkpoints/`` (``latest-<cycle>.zip`` model + normaliser,
+``replay-<cycle>.npz`` episodes, ``state.json`` counters and those names; every ``checkpoint_every`` env steps;
+``resume`` continues from them), and the final ``model.zip`` with the policy card ``dexbench_policy.json`` beside it
+(how ``dexbench eval`` loads and feeds the policy).
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from typing import Any
 import dexbench
 from baselines.configs import BUDGETS, VARIANTS, TrainConfig
 from dexbench.checks import is_int
-from dexbench_assets.fsio import atomic_write_json
+from dexbench_assets.fsio import atomic_write_json, atomic_write_text
 
 LOG_FIELDS = ("cycle", "env_steps", "success_rate", "actor_loss", "critic_loss", "collect_s", "update_s")
 
@@ -173,12 +173,37 @@ class _Progress:
 
 
 def _checkpoint(run_dir: Path, trainer: Any) -> None:
-    """Model + normaliser, episodes and counters: what ``resume`` needs."""
+    """Model + normaliser, episodes and counters: what ``resume`` needs.
+
+    The model and episodes go to new files named by the cycle; ``state.json``, written atomically last, names
+    them. A process killed at any point leaves the previous checkpoint whole (its files go only after the swap).
+    """
     ckpt = run_dir / "checkpoints"
     ckpt.mkdir(parents=True, exist_ok=True)
-    trainer.model.save(ckpt / "latest.zip")
-    trainer.replay.save(ckpt / "replay.npz")
-    atomic_write_json(ckpt / "state.json", {"env_steps": trainer.env_steps, "cycles": trainer.cycles})
+    old = _checkpoint_files(ckpt)
+    files = {"model": f"latest-{trainer.cycles}.zip", "replay": f"replay-{trainer.cycles}.npz"}
+    trainer.model.save(ckpt / files["model"])
+    trainer.replay.save(ckpt / files["replay"])
+    atomic_write_json(ckpt / "state.json", {"env_steps": trainer.env_steps, "cycles": trainer.cycles, **files})
+    for name in set(old.values()) - set(files.values()):
+        (ckpt / name).unlink(missing_ok=True)
+
+
+def _checkpoint_files(ckpt: Path) -> dict[str, str]:
+    """The model and episode files ``state.json`` names (a checkpoint written before it named them: fixed names)."""
+    path = ckpt / "state.json"
+    state = json.loads(path.read_text()) if path.is_file() else {}
+    return {"model": state.get("model", "latest.zip"), "replay": state.get("replay", "replay.npz")}
+
+
+def _truncate_progress(path: Path, cycles: int) -> None:
+    """Drop the ``progress.csv`` rows of cycles after the checkpoint (a resumed run logs them again)."""
+    if not path.is_file():
+        return
+    lines = path.read_text().splitlines(keepends=True)
+    kept = lines[:1] + [line for line in lines[1:] if int(line.split(",", 1)[0]) <= cycles]
+    if len(kept) != len(lines):
+        atomic_write_text(path, "".join(kept))
 
 
 def _resume(run_dir: Path, trainer: Any, log: Callable[[str], None]) -> bool:
@@ -189,14 +214,16 @@ def _resume(run_dir: Path, trainer: Any, log: Callable[[str], None]) -> bool:
     if not (ckpt / "state.json").is_file():
         log(f"no checkpoint in {ckpt}; starting fresh")
         return False
-    loaded = DexDDPG.load(ckpt / "latest.zip", env=trainer.env, device=trainer.device)
+    files = _checkpoint_files(ckpt)
+    loaded = DexDDPG.load(ckpt / files["model"], env=trainer.env, device=trainer.device)
     trainer.model.policy.load_state_dict(loaded.policy.state_dict())
     trainer.model.actor.optimizer.load_state_dict(loaded.actor.optimizer.state_dict())
     trainer.model.critic.optimizer.load_state_dict(loaded.critic.optimizer.state_dict())
     trainer.model.normalizer = loaded.normalizer
-    trainer.replay.load(ckpt / "replay.npz")
+    trainer.replay.load(ckpt / files["replay"])
     state = json.loads((ckpt / "state.json").read_text())
     trainer.env_steps, trainer.cycles = int(state["env_steps"]), int(state["cycles"])
+    _truncate_progress(run_dir / "progress.csv", trainer.cycles)
     trainer.model.num_timesteps = trainer.env_steps
     log(f"resumed from {ckpt} at {trainer.env_steps} env steps")
     return True

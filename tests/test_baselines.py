@@ -527,7 +527,8 @@ def test_reorient_task_trains_records_its_task_and_evaluates(tmp_path, capsys):
     assert json.loads((run / "run.json").read_text())["task"] == "reorient"
     card = PolicyCard.read(run)
     assert (card.task, card.env_id) == ("reorient", "DexReorient-cube-v2")
-    goals = np.load(run / "checkpoints" / "replay.npz")["g"][0, 0]
+    replay = json.loads((run / "checkpoints" / "state.json").read_text())["replay"]
+    goals = np.load(run / "checkpoints" / replay)["g"][0, 0]
     assert np.abs(goals[:, 1:3]).max() > 0.1  # full-SO(3) goals: not yaw-only quaternions (w, 0, 0, z)
     assert _train_cli(["train", "oracle", "--object", "cube", "--run-dir", str(run), "--resume", "--no-progress"]) == 2
     assert "'reorient'" in capsys.readouterr().err  # resuming it as a rotate run is refused

@@ -27,7 +27,7 @@ from dexbench.eval.card import (
 )
 from dexbench.eval.harness import EvalSettings
 from dexbench.eval.outputs import check_out_path, is_stdout, write_output
-from dexbench.eval.policy import load_policy_factory, model_sha256, policy_files
+from dexbench.eval.policy import load_policy_factory, model_sha256, policy_files, resolve_policy_spec
 from dexbench.eval.progress import progress_path
 from dexbench.eval.protocol import DEFAULT_TRACK, TRACKS, episode_seeds, track_offers, training_issues
 from dexbench.eval.results import MethodInfo, RunRecord, build_result
@@ -315,6 +315,7 @@ def prepare_request(args: argparse.Namespace, objects: tuple[str, ...]) -> EvalR
     if len(args.policy) > 100:
         raise ValueError("--policy: at most 100 training runs")
     notes = _one_line("--compute-notes", args.compute_notes, MAX_NOTES)
+    args.policy = [resolve_policy_spec(spec) for spec in args.policy]
     cards = _cards(list(args.policy))
     method = _method(args, cards)
     settings, runs = _settings(args, cards[0]), _runs(args, cards)

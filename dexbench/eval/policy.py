@@ -159,6 +159,18 @@ def _load_sb3(path: Path, algorithm: str | None) -> Any:
 BUILTINS: dict[str, type] = {"random": RandomPolicy, "zero": ZeroPolicy}
 
 
+def resolve_policy_spec(spec: str) -> str:
+    """A policy folder (a checkpoint: ``model.zip`` with its card) as the path of its ``model.zip``; others as given."""
+    from dexbench.eval.card import CARD_FILE
+
+    path = Path(spec) if isinstance(spec, str) and spec and spec.isprintable() and len(spec) <= 1000 else None
+    if path is None or not path.is_dir():
+        return spec
+    if not ((path / "model.zip").is_file() and (path / CARD_FILE).is_file()):
+        raise ValueError(f"--policy {spec}: a policy folder holds model.zip and {CARD_FILE}; this one does not")
+    return str(path / "model.zip")
+
+
 def load_policy_factory(spec: str) -> PolicyFactory:
     """Resolve a policy spec (see the module doc) to a factory ``(obs_space, action_space, seed) -> Policy``."""
     if not isinstance(spec, str) or not spec or len(spec) > 1000 or not spec.isprintable():

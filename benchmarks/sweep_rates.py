@@ -1,0 +1,77 @@
+"""The measured rates behind ``dexbench train sweep --dry-run``: ``baselines/results/sweep_rates.json``.
+
+Every rate is computed from a committed measurement, named beside it:
+
+- ``core_s_per_env_step`` of the Lite references (``multitask/256``, ``geometry/256/16``): the training seconds
+  (collection + updates) per env step of the Lite reference runs' curves (``baselines/results/lite/*.csv``), each
+  run on one core while another run used the other;
+- the ``paper`` and ``short`` networks of the oracle and multi-task variants (``*/768``, ``*/256``): env steps per
+  CPU-second of full training cycles, ``baselines/results/train_throughput.json``;
+- the geometry-aware variant with 128-point clouds (``geometry/256/128``, and ``geometry/768/128`` from it: the
+  frozen PointNet's pass over every sampled transition dominates the cost, and the wider MLP adds the
+  ``multitask/768 - multitask/256`` difference): the reduced-scale run's curve, ``reduced100k_geometry.csv``;
+- ``encoder_core_s_per_sample`` by points per cloud: pre-training seconds per sample of the Lite encoders
+  (``baselines/results/lite/encoder-*.json``, 16 points) and of the reduced-scale encoder
+  (``baselines/results/reduced/encoder_metrics.json``, 128 points, 30 epochs of 8,500 samples).
+
+Run: ``python -m benchmarks.sweep_rates`` (from the checkout; rewrites the rates file).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import platform
+from pathlib import Path
+from statistics import median
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "baselines" / "results"
+
+
+def curve_rate(path: Path) -> float:
+    """Training core-seconds per env step of one run's ``progress.csv``."""
+    rows = list(csv.DictReader(path.open()))
+    seconds = sum(float(r["collect_s"]) + float(r["update_s"]) for r in rows)
+    return seconds / int(rows[-1]["env_steps"])
+
+
+def rates() -> dict[str, object]:
+    """The rates file's content."""
+    lite = RESULTS / "lite"
+    per_step: dict[str, float] = {}
+    for variant, key in (("multitask", "multitask/256"), ("geometry", "geometry/256/16")):
+        runs = sorted(lite.glob(f"{variant}-lite-s*.csv"))
+        if runs:
+            per_step[key] = median(curve_rate(p) for p in runs)
+    loop = json.loads((RESULTS / "train_throughput.json").read_text())["loop"]
+    for row in loop:
+        width = 768 if row["size"] == "paper" else 256
+        per_step.setdefault(f"{row['variant']}/{width}", 1.0 / row["env_steps_per_cpu_s"])
+    geometry128 = curve_rate(RESULTS / "reduced100k_geometry.csv")
+    per_step["geometry/256/128"] = geometry128
+    per_step["geometry/768/128"] = geometry128 + per_step["multitask/768"] - per_step["multitask/256"]
+    encoders = {}
+    lite_encoders = sorted(lite.glob("encoder-s*.json"))
+    if lite_encoders:
+        encoders["16"] = median(json.loads(p.read_text())["train_seconds"] / (30 * 4000) for p in lite_encoders)
+    reduced = json.loads((RESULTS / "reduced" / "encoder_metrics.json").read_text())
+    encoders["128"] = reduced["train_seconds"] / (30 * 8500)
+    return {"machine": f"{platform.machine()}, 2 CPU cores (shared)", "command": "python -m benchmarks.sweep_rates",
+            "core_s_per_env_step": dict(sorted(per_step.items())),
+            "encoder_core_s_per_sample": encoders}  # fmt: skip
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Write the rates file (``--out``)."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default=str(RESULTS / "sweep_rates.json"))
+    args = parser.parse_args(argv)
+    Path(args.out).write_text(json.dumps(rates(), indent=1) + "\n")
+    print(args.out)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

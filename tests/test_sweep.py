@@ -1,0 +1,149 @@
+"""``dexbench train sweep``: specs, dry runs, the same run folders on every executor, resuming a killed job."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+import zipfile
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("submitit")
+pytest.importorskip("stable_baselines3")
+
+from baselines.sweep import load_spec, run_jobs  # noqa: E402
+from dexbench.cli import main  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+SPECS = ROOT / "baselines" / "sweeps"
+
+TINY = """
+format = "dexbench-sweep/1"
+name = "tiny"
+budget = "smoke"
+seeds = [0, 1]
+eval_splits = []
+total_env_steps = 200
+
+[[methods]]
+variant = "multitask"
+objects = ["cube", "mug"]
+
+[[methods]]
+variant = "oracle"
+objects = ["cube"]
+"""
+
+
+def _spec(tmp_path: Path, text: str, name: str = "spec.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def test_committed_specs_have_their_grids_and_dry_run_estimates(capsys):
+    jobs = {"lite": 6, "paper_oracles": 85 * 3, "paper_multitask": 6, "paper_scaling": 18}
+    for name, count in jobs.items():
+        spec = load_spec(SPECS / f"{name}.toml")
+        assert len(spec.jobs()) == count, name
+        assert main(["train", "sweep", str(SPECS / f"{name}.toml"), "--dry-run"]) == 0
+        out = capsys.readouterr().out
+        assert f"{count} training jobs" in out and "core-hours" in out and "no measured rate" not in out, out
+    lite = load_spec(SPECS / "lite.toml")
+    assert lite.track == "lite" and {m.variant for m in lite.methods} == {"random", "multitask", "geometry"}
+    assert lite.seeds == (0, 1, 2) and set(lite.eval_splits) == {"test", "lite"}
+
+
+@pytest.mark.parametrize(
+    ("text", "key"),
+    [
+        ('format = "x"', "format"),
+        (TINY.replace('budget = "smoke"', 'budget = "huge"'), "budget"),
+        (TINY.replace("seeds = [0, 1]", "seeds = [0, 0]"), "seeds"),
+        (TINY.replace('variant = "oracle"', 'variant = "ppo"'), "methods[1].variant"),
+        (TINY.replace('objects = ["cube"]', 'objects = ["kube"]'), "methods[1].objects"),
+        (TINY.replace('objects = ["cube", "mug"]', 'objects = "train:900"'), "methods[0].objects"),
+        (TINY + '\n[[methods]]\nvariant = "geometry"\n', "methods[2].encoder"),
+        (TINY.replace("seeds = [0, 1]", "seeds = [0, 1]\ncolour = 1"), "top level"),
+        (TINY.replace("total_env_steps = 200", "total_env_steps = 0"), "total_env_steps"),
+        ("format = [", "not valid TOML"),
+    ],
+)
+def test_a_bad_spec_is_one_line_naming_the_key(tmp_path, capsys, text, key):
+    assert main(["train", "sweep", str(_spec(tmp_path, text)), "--dry-run"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and key in err and "spec.toml" in err, err
+
+
+def test_a_missing_spec_is_a_usage_error(tmp_path, capsys):
+    assert main(["train", "sweep", str(tmp_path / "none.toml")]) == 2
+    assert "no such sweep spec" in capsys.readouterr().err
+
+
+def _model_members(path: Path) -> dict[str, bytes]:
+    """A model zip's members but SB3's ``data`` (pickled class and space objects, which differ between processes)."""
+    with zipfile.ZipFile(path) as z:
+        return {name: z.read(name) for name in z.namelist() if name != "data"}
+
+
+def _folder(run: Path) -> dict[str, object]:
+    progress = [",".join(line.split(",")[:5]) for line in (run / "progress.csv").read_text().splitlines()]
+    return {"files": sorted(p.relative_to(run).as_posix() for p in run.rglob("*") if p.is_file()),
+            "run": json.loads((run / "run.json").read_text()),
+            "card": json.loads((run / "dexbench_policy.json").read_text()),
+            "progress": progress, "model": _model_members(run / "model.zip")}  # fmt: skip
+
+
+def test_local_and_debug_executors_give_the_same_run_folders(tmp_path):
+    spec = load_spec(_spec(tmp_path, TINY))
+    folders = {}
+    for executor in ("debug", "local"):
+        out = tmp_path / executor
+        done = run_jobs(spec, out, executor, max_parallel=2, log=lambda _: None)
+        assert sorted(done) == sorted(job.key for job in spec.jobs())
+        folders[executor] = {p.name: _folder(p) for p in sorted((out / "runs").iterdir())}
+    assert sorted(folders["debug"]) == ["multitask-2objects-s0", "multitask-2objects-s1", "oracle-cube-s0",
+                                        "oracle-cube-s1"]  # fmt: skip
+    for name, debug in folders["debug"].items():
+        local = folders["local"][name]
+        for key in debug:
+            assert debug[key] == local[key], (name, key)
+
+
+def test_a_killed_sweep_resumes_with_nothing_lost(tmp_path):
+    text = TINY.replace("seeds = [0, 1]", "seeds = [0]")
+    text = text.replace("total_env_steps = 200", "total_env_steps = 1000\ncheckpoint_every = 200")
+    text = text.replace('[[methods]]\nvariant = "multitask"\nobjects = ["cube", "mug"]\n', "")
+    spec_path = _spec(tmp_path, text)
+    out = tmp_path / "sweep"
+    run = out / "runs" / "oracle-cube-s0"
+    state = run / "checkpoints" / "state.json"
+    cmd = [sys.executable, "-m", "dexbench.cli", "train", "sweep", str(spec_path), "--out", str(out)]
+    proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline:
+            if state.is_file() and json.loads(state.read_text())["env_steps"] >= 400:
+                break
+            time.sleep(0.2)
+        else:
+            pytest.fail("the job wrote no checkpoint at 400 env steps in 240 s")
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)  # the driver and its job process, mid-training
+        proc.wait()
+    killed_at = json.loads(state.read_text())
+    assert killed_at["env_steps"] < 1000 and not (run / "model.zip").exists()
+    before = (run / "progress.csv").read_text().splitlines()[: 1 + killed_at["cycles"]]
+    done = run_jobs(load_spec(spec_path), out, "local", log=lambda _: None)
+    rows = (run / "progress.csv").read_text().splitlines()
+    assert [int(r.split(",")[0]) for r in rows[1:]] == list(range(1, 6))  # every cycle once
+    assert rows[: len(before)] == before  # what was logged up to the checkpoint is kept as it was
+    assert json.loads(state.read_text())["env_steps"] == 1000
+    assert (done["oracle-cube-s0"] / "model.zip").is_file()
+    names = {p.name for p in (run / "checkpoints").iterdir()}
+    assert names == {"state.json", "latest-5.zip", "replay-5.npz"}, names  # older checkpoints removed
