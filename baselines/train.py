@@ -326,13 +326,44 @@ def train(
     return final
 
 
+#: SB3 logger keys of the ``progress.csv`` columns (``train/`` and ``time/``, as SB3's own algorithms log them).
+SB3_KEYS = {"success_rate": "rollout/success_rate", "actor_loss": "train/actor_loss",
+            "critic_loss": "train/critic_loss", "collect_s": "time/collect_s", "update_s": "time/update_s",
+            "cycle": "time/cycles", "env_steps": "time/total_timesteps"}  # fmt: skip
+
+
+def sb3_logger(run_dir: Path) -> Any:
+    """SB3's logger writing ``<run_dir>/logs/``: CSV always, TensorBoard event files when tensorboard is installed."""
+    import importlib.util
+
+    from stable_baselines3.common.logger import configure
+
+    formats = ["csv"] + (["tensorboard"] if importlib.util.find_spec("tensorboard") else [])
+    return configure(str(run_dir / "logs"), formats)
+
+
+def _record(logger: Any, row: dict[str, Any]) -> None:
+    for column, key in SB3_KEYS.items():
+        logger.record(key, float(row[column]))
+    logger.dump(step=int(row["env_steps"]))
+
+
 def _loop(run_dir: Path, trainer: Any, config: TrainConfig, variant: str, fresh_log: bool, progress: bool) -> None:
-    """Cycles to the budget with the progress bar, ``progress.csv`` rows and periodic checkpoints."""
+    """Cycles to the budget with the progress bar, ``progress.csv`` rows, SB3's logger and periodic checkpoints.
+
+    The SB3 logger (``logs/``) mirrors ``progress.csv``: a resumed run writes the kept rows into it again first.
+    """
     bar = _Progress(config.total_env_steps, trainer.env_steps, variant, progress)
     state = {"fresh": fresh_log, "next_ckpt": trainer.env_steps + (config.checkpoint_every or config.total_env_steps)}
+    logger = sb3_logger(run_dir)
+    if not fresh_log and (run_dir / "progress.csv").is_file():
+        with (run_dir / "progress.csv").open(newline="") as f:
+            for row in csv.DictReader(f):
+                _record(logger, row)
 
     def on_cycle(stats: Any) -> None:
         _log_row(run_dir / "progress.csv", stats, state["fresh"])
+        _record(logger, dataclasses.asdict(stats))
         state["fresh"] = False
         bar.update(stats, trainer.steps_per_cycle)
         if trainer.env_steps >= state["next_ckpt"] or trainer.env_steps >= config.total_env_steps:
@@ -343,6 +374,7 @@ def _loop(run_dir: Path, trainer: Any, config: TrainConfig, variant: str, fresh_
         trainer.run(config.total_env_steps, on_cycle)
     finally:
         bar.close()
+        logger.close()
 
 
 def eval_command(run_dir: Path, split: str, objects: Sequence[str] | None = None, task: str = "rotate",

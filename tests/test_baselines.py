@@ -484,6 +484,8 @@ def test_resume_continues_and_a_used_run_dir_is_refused(tmp_path, capsys):
     assert "resumed from" in capsys.readouterr().out
     assert json.loads((run / "checkpoints" / "state.json").read_text())["env_steps"] == 400
     assert len((run / "progress.csv").read_text().splitlines()) == 1 + 2
+    sb3 = (run / "logs" / "progress.csv").read_text().splitlines()  # SB3's logger mirrors it, resumed too
+    assert len(sb3) == 1 + 2 and "rollout/success_rate" in sb3[0] and "time/total_timesteps" in sb3[0]
 
 
 def test_run_folder_is_versioned_and_checked_on_resume(tmp_path, capsys):
