@@ -110,6 +110,10 @@ def _track_settings(track: str) -> EvalSettings:
 
 def _settings(args: argparse.Namespace, card: PolicyCard | None) -> EvalSettings:
     track = getattr(args, "track", DEFAULT_TRACK)
+    if not track_offers(track, _task(args, card)):
+        offered = ", ".join(TRACKS[track]["tasks"])
+        raise ValueError(f"--track {track} ranks the {offered} task only; evaluate task {_task(args, card)!r} on "
+                         "another track")  # fmt: skip
     base = _track_settings(track)
     settings = EvalSettings.from_card(card, episodes=base.episodes, max_steps=base.max_steps) if card else base
     flags = (("collision", args.collision), ("episodes", args.episodes), ("max_steps", args.max_steps))

@@ -1,9 +1,10 @@
 """Learning-curve figures from the CSVs committed in ``baselines/results/``: one figure per experiment.
 
-A file ``<experiment>_<method>[_seed<k>].csv`` is one training run of ``method`` in ``experiment``; the methods of
-an experiment are overlaid in one figure. The line is the mean over runs of the smoothed training success;
-the band is the spread over runs (min to max) when an experiment has several runs of a method, and otherwise
-the smoothing window's standard error (one run: how noisy the per-cycle rate is, not a spread over seeds).
+A file ``<experiment>_<method>[_seed<k>].csv`` (and ``lite/<method>-lite-s<k>.csv``) is one training run of
+``method`` in ``experiment``; the methods of an experiment are overlaid in one figure. The line is the mean over
+runs of the smoothed training success; the band is the spread over runs (min to max) when an experiment has several
+runs of a method, and otherwise the smoothing window's standard error (one run: how noisy the per-cycle rate is, not
+a spread over seeds).
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ EXPERIMENTS = {
     "reduced100k": "Reduced-scale comparison at the original's replay ratio, 100k env steps per method",
     "learning": "Learning check on cube, easy preset: deterministic evaluation every 5,000 env steps",
     "oracle": "Oracle on cube, `short` budget of the previous SB3 trainer (training episodes)",
+    "lite": "Lite track references (`baselines/sweeps/lite.toml`): training success over 3 runs each",
 }
 #: Method labels (stem suffix -> legend entry).
 METHODS = {
@@ -39,6 +41,8 @@ def _runs() -> dict[str, dict[str, list[Path]]]:
         stem = re.sub(r"_seed\d+$", "", path.stem)
         experiment, _, method = stem.partition("_")
         out.setdefault(experiment, {}).setdefault(method or experiment, []).append(path)
+    for path in sorted((CURVES / "lite").glob("*-lite-s*.csv")) if (CURVES / "lite").is_dir() else []:
+        out.setdefault("lite", {}).setdefault(path.stem.split("-")[0], []).append(path)  # <variant>-lite-s<k>.csv
     return out
 
 
@@ -122,7 +126,7 @@ def gen_curves() -> None:
         fig.savefig(OUT / f"curve_{experiment}.png")
         plt.close(fig)
         title = EXPERIMENTS.get(experiment, experiment)
-        files = ", ".join(f"`baselines/results/{name}`" for name in used)
+        files = ", ".join(f"`baselines/results/{'lite/' if experiment == 'lite' else ''}{name}`" for name in used)
         parts.append(f"### {title}\n\n```{{figure}} /_generated/curve_{experiment}.png\n:alt: learning curves, "
                      f"{title}\n\nFrom {files}.\n```\n")  # fmt: skip
     _write(OUT / "curves.md", "\n".join(parts))

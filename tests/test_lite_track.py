@@ -1,0 +1,132 @@
+"""The Lite track: its frozen definition, its rules in eval and on the leaderboard, and its committed references
+(checkpoints that re-score to the committed per-object results exactly)."""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import json
+from pathlib import Path
+
+import pytest
+
+from dexbench.cli import main
+from dexbench.eval.leaderboard import build_sections, is_ranked
+from dexbench.eval.protocol import LITE_ENV_KWARGS, TRACKS, training_issues
+from dexbench.eval.validation import ResultValidationError, load_result, validate_result
+from dexbench.objects import LITE_TRAIN_OBJECTS, SPLITS, TRAIN_OBJECTS
+
+ROOT = Path(__file__).resolve().parents[1]
+ENTRIES = ROOT / "leaderboard" / "entries"
+CHECKPOINTS = ROOT / "leaderboard" / "checkpoints" / "lite"
+MANIFEST = ROOT.parent / "shared" / "objects" / "manifest.json"
+
+
+def test_lite_definition_is_frozen():
+    spec = TRACKS["lite"]
+    assert len(LITE_TRAIN_OBJECTS) == len(set(LITE_TRAIN_OBJECTS)) == 10
+    assert set(LITE_TRAIN_OBJECTS) <= set(TRAIN_OBJECTS) and SPLITS["lite"] is LITE_TRAIN_OBJECTS
+    assert spec["training_objects"] == LITE_TRAIN_OBJECTS and spec["max_training_env_steps"] == 100_000
+    assert spec["tasks"] == ("rotate",) and spec["ranked_splits"] == ("test", "lite") and spec["version"] == 1
+    assert (spec["episodes"], spec["max_steps"], spec["env_kwargs"]) == (5, 100, LITE_ENV_KWARGS)
+    assert LITE_ENV_KWARGS == {"collision": "convex_hull",
+                               "config": {"init_yaw_range": [0.0, 0.0], "goal_yaw_range": [0.3, 0.5]}}  # fmt: skip
+
+
+@pytest.mark.skipif(not MANIFEST.is_file(), reason="needs the object manifest of the mesh mirror")
+def test_lite_objects_follow_their_rule():
+    """Elongation deciles of the 85 training objects (longest over shortest extent, ties by name)."""
+    objects = [o for o in json.loads(MANIFEST.read_text())["objects"] if o["split"] == "train"]
+    objects.sort(key=lambda o: (o["extents_sorted_m"][2] / o["extents_sorted_m"][0], o["name"]))
+    ranks = [round(i * (len(objects) - 1) / 9) for i in range(10)]
+    assert tuple(objects[r]["name"] for r in ranks) == LITE_TRAIN_OBJECTS
+
+
+def test_training_rules():
+    assert training_issues("lite", "lite", [100_000, 90_000]) == []
+    assert training_issues("lite", "none", [0]) == []
+    assert training_issues("lite", ["can", "knife"], [1]) == []
+    (objects,) = training_issues("lite", ["can", "cube"], [1])
+    assert "cube" in objects and "10 training objects" in objects
+    (budget,) = training_issues("lite", "lite", [100_000, 100_001])
+    assert "100,001" in budget and "100,000" in budget
+    assert len(training_issues("lite", "train", [10**6])) == 2
+    assert training_issues("full", "train", [10**9]) == []  # the full track has no training rules
+
+
+@pytest.mark.needs_meshes
+@pytest.mark.parametrize(
+    ("extra", "needle"),
+    [
+        (["--training-objects", "train"], "outside the lite track's 10 training objects"),
+        (["--training-env-steps", "200000"], "allows 100,000"),
+        (["--task", "reorient"], "ranks the rotate task only"),
+    ],
+)
+def test_eval_refuses_what_breaks_the_track_before_any_work(tmp_path, capsys, extra, needle):
+    out = tmp_path / "r.json"
+    code = main(["eval", "--policy", "random", "--track", "lite", "--objects", "can", "--out", str(out), *extra])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and needle in err and len(err.splitlines()) == 1 and not out.exists(), err
+
+
+@pytest.mark.needs_meshes
+def test_eval_on_the_lite_track_takes_its_settings(tmp_path, capsys):
+    out = tmp_path / "r.json"
+    assert main(["eval", "--policy", "random", "--track", "lite", "--objects", "can", "--episodes", "1",
+                 "--max-steps", "3", "--out", str(out), "--quiet"]) == 0  # fmt: skip
+    doc = load_result(out)
+    assert doc["track"] == "lite" and doc["evaluation"]["env_kwargs"] == LITE_ENV_KWARGS
+    assert "track lite" in capsys.readouterr().err and not is_ranked(doc)  # a custom list, 1 episode
+
+
+def _lite_entries() -> dict[str, dict]:
+    return {p.name: load_result(p) for p in sorted(ENTRIES.glob("*.json")) if load_result(p).get("track") == "lite"}
+
+
+def test_lite_references_are_committed_with_three_runs_each():
+    entries = _lite_entries()
+    methods = {d["method"]["name"] for d in entries.values()}
+    assert {"random", "vanilla multi-task (DDPG+HER)", "geometry-aware multi-task (DDPG+HER)"} <= methods
+    for name, doc in entries.items():
+        assert is_ranked(doc), name
+        assert len(doc["runs"]) >= 3 and doc["task"]["split"] in ("test", "lite"), name
+        for run in doc["runs"]:
+            if run["policy"] in ("random", "zero"):
+                continue
+            folder = ROOT / Path(run["policy"]).parent
+            assert folder.parent == CHECKPOINTS and (folder / "dexbench_policy.json").is_file(), run["policy"]
+            assert (folder / "model.zip").stat().st_size <= 2_000_000
+            assert hashlib.sha256((folder / "model.zip").read_bytes()).hexdigest() == run["model_sha256"]
+
+
+def test_lite_table_has_the_gap_and_the_probability_of_improvement():
+    sections = {key: body for key, _, body in build_sections(ENTRIES)}
+    assert ("reorient", "lite") not in sections
+    body = sections[("rotate", "lite")]
+    assert "gap (train - held-out IQM)" in body and "P(row > column)" in body
+    for name in ("random", "vanilla multi-task (DDPG+HER)", "geometry-aware multi-task (DDPG+HER)"):
+        assert f"| {name} |" in body.replace("\\(", "(").replace("\\)", ")").replace("\\+", "+")
+
+
+def test_a_lite_result_on_another_task_is_invalid():
+    doc = copy.deepcopy(next(iter(_lite_entries().values())))
+    doc["task"]["family"] = "reorient"
+    with pytest.raises(ResultValidationError, match="no table for task 'reorient'"):
+        validate_result(doc)
+
+
+@pytest.mark.needs_meshes
+def test_a_committed_checkpoint_rescores_exactly(tmp_path):
+    """Re-evaluate one reference checkpoint on three held-out objects: the committed run's results, exactly."""
+    name, doc = next((n, d) for n, d in _lite_entries().items()
+                     if d["method"]["name"].startswith("vanilla") and d["task"]["split"] == "test")  # fmt: skip
+    run = doc["runs"][0]
+    objects = [r["object"] for r in doc["results"]][:3]
+    out = tmp_path / "rescore.json"
+    assert main(["eval", "--policy", str(ROOT / Path(run["policy"]).parent), "--track", "lite", "--objects",
+                 *objects, "--out", str(out), "--quiet"]) == 0  # fmt: skip
+    again = {r["object"]: r["runs"][0] for r in load_result(out)["results"]}
+    for entry in doc["results"][:3]:
+        committed = {k: v for k, v in entry["runs"][0].items() if k != "run"}
+        assert {k: v for k, v in again[entry["object"]].items() if k != "run"} == committed, (name, entry["object"])
