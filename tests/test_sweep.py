@@ -147,3 +147,14 @@ def test_a_killed_sweep_resumes_with_nothing_lost(tmp_path):
     assert (done["oracle-cube-s0"] / "model.zip").is_file()
     names = {p.name for p in (run / "checkpoints").iterdir()}
     assert names == {"state.json", "latest-5.zip", "replay-5.npz"}, names  # older checkpoints removed
+
+
+def test_the_baselines_readme_states_the_dry_run_estimates():
+    from baselines.sweep import estimate
+
+    readme = (ROOT / "baselines" / "README.md").read_text()
+    for name in ("lite", "paper_oracles", "paper_multitask", "paper_scaling"):
+        hours = estimate(load_spec(SPECS / f"{name}.toml"))["core_hours"]
+        text = f"{hours:.1f}" if hours < 100 else f"{hours:,.0f}"
+        row = next(line for line in readme.splitlines() if f"`baselines/sweeps/{name}.toml`" in line)
+        assert row.rstrip(" |").endswith(f"{text} core-hours"), (name, text, row)
