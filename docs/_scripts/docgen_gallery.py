@@ -13,7 +13,7 @@ import os
 import time
 from typing import Any
 
-from docgen_common import OUT, _write
+from docgen_common import OUT, REPO, _write
 
 GALLERY_MODES = ("quick", "full")
 #: Objects whose random rollout the quick build renders (the full build renders every object's).
@@ -130,8 +130,41 @@ def _render_object(name: str, settings: GallerySettings, rollout: bool, timing: 
         timing["rollouts"] += time.perf_counter() - t1
         timing["rollout_frames"] += len(frames)
         timing["rollout_bytes"] += len(data)
+        trained = _trained_rollout(name, settings)
+        if trained:
+            facts["trained_rollout"] = trained
     env.close()
     return facts
+
+
+#: The trained policy of the object pages' second rollout: a Lite reference checkpoint (on the Lite settings).
+TRAINED_CHECKPOINT = REPO / "leaderboard" / "checkpoints" / "lite" / "multitask-lite-s0"
+
+
+def _trained_rollout(name: str, settings: GallerySettings) -> dict[str, Any] | None:
+    """One episode of the Lite vanilla reference on ``name`` (the track's env settings), or None without it."""
+    import gymnasium as gym
+    from docgen_render import Camera, rollout_frames, webp_bytes
+
+    import dexbench
+    from dexbench.eval.card import PolicyCard
+    from dexbench.eval.policy import policy_loader
+    from dexbench.eval.protocol import LITE_ENV_KWARGS
+
+    if not (TRAINED_CHECKPOINT / "model.zip").is_file():
+        return None
+    card = PolicyCard.read(TRAINED_CHECKPOINT / "dexbench_policy.json")
+    env = gym.make(dexbench.env_id(name), **LITE_ENV_KWARGS)
+    policy = policy_loader(card.loader)(TRAINED_CHECKPOINT / "model.zip", card, env.observation_space,
+                                        env.action_space)  # fmt: skip
+    camera = Camera(env.unwrapped.model, env.unwrapped.data, settings.rollout_size)
+    frames, info = rollout_frames(env, camera, policy.act, seed=ROLLOUT_SEED)
+    camera.close()
+    env.close()
+    data = webp_bytes(frames, fps=env.metadata.get("render_fps", 25))
+    (OUT / "rollouts" / f"{name}-lite.webp").write_bytes(data)
+    return {"policy": str(TRAINED_CHECKPOINT.relative_to(REPO)), "frames": len(frames), "seed": ROLLOUT_SEED,
+            "final_rotation_error": float(info["rotation_error"]), "success": bool(info["is_success"])}  # fmt: skip
 
 
 def _facts(name: str, env: Any, settings: GallerySettings) -> dict[str, Any]:

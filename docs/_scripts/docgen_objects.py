@@ -44,6 +44,17 @@ def _scores_by_object() -> dict[str, list[list[str]]]:
     return rows
 
 
+def _trained(fact: dict[str, Any], settings: Any) -> str:
+    """The trained policy's rollout (a Lite reference, on the Lite track's settings), or a line saying there is none."""
+    roll = fact.get("trained_rollout")
+    if not roll:
+        return "This build rendered no trained policy's rollout of this object.\n\n"
+    return (f":::{{figure}} /_generated/rollouts/{fact['name']}-lite.webp\n:alt: {fact['name']}, trained policy\n"
+            f":width: {settings.rollout_size}px\n\nThe Lite track's vanilla multi-task reference (`{roll['policy']}`, "
+            f"seed {roll['seed']}) on the Lite settings, a 0.3-0.5 rad turn: final rotation error "
+            f"{roll['final_rotation_error']:.2f} rad ({'success' if roll['success'] else 'no success'}).\n:::\n\n")
+
+
 def _page(fact: dict[str, Any], scores: list[list[str]], settings: Any) -> str:
     """The Markdown page of one object."""
     name = fact["name"]
@@ -71,15 +82,14 @@ def _page(fact: dict[str, Any], scores: list[list[str]], settings: Any) -> str:
         media = still
         caption = (f"After `env.reset(seed=0)` (`collision=\"{fact['collision']}\"`); this build rendered no rollout "
                    "of this object (`DEXBENCH_DOCS_GALLERY=full` renders every object's).")  # fmt: skip
-    score_text = (_table(["method", "task", "track", "runs x episodes", "final success", "any-step success", "drops", "entry"],
-                         scores) if scores else "No leaderboard entry covers this object yet.\n")  # fmt: skip
+    header = ["method", "task", "track", "runs x episodes", "final success", "any-step success", "drops", "entry"]
+    score_text = (_table(header, scores) if scores else "No leaderboard entry covers this object yet.\n")  # fmt: skip
     return (
         f"# {name}\n\n"
         f"::::{{container}} object-page\n:::{{figure}} {media}\n:alt: {name} on the hand\n:width: "
         f"{settings.rollout_size}px\n\n{caption}\n:::\n\n"
         + _table(["", ""], rows)
-        + "::::\n\n"
-        "No trained policy's rollout is published yet; the scores below list every committed entry.\n\n"
+        + "::::\n\n" + _trained(fact, settings) +
         f"## Scores on `{name}`\n\nEach committed leaderboard entry's summary on this object (final success: "
         "within 0.1 rad at the last step; see {doc}`/evaluation`).\n\n" + score_text
     )
