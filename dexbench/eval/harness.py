@@ -503,7 +503,8 @@ def _reporter(progress: Callable[[int, int], None] | bool, total: int, done: int
     if progress is True:
         from tqdm.auto import tqdm
 
-        bar = tqdm(total=total, initial=done, desc="dexbench eval", unit="unit")
+        # Only on a terminal (disable=None): in a log file every redraw is a line, the last one twice over.
+        bar = tqdm(total=total, initial=done, desc="dexbench eval", unit="unit", disable=None)
     count = [done]
 
     def report(close: bool = False) -> None:
