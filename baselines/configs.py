@@ -206,7 +206,7 @@ BUDGETS: dict[str, Budget] = {
         track="lite",
         description="the Lite track: its 10 training objects, its goal range and convex-hull collision, "
         "100k env steps per run (one episode per object per cycle, replay ratio 22.966, 3 x 256 networks, "
-        "16-point clouds); about 4 min (multi-task) and 25 min (geometry-aware) on 2 CPU cores.",
+        "16-point clouds); about 4 min (multi-task) and 20 min (geometry-aware) of training on one CPU core.",
     ),  # fmt: skip
     "paper": Budget(
         "paper",

@@ -150,8 +150,8 @@ def run_jobs(spec: SweepSpec, out: Path, executor: str = "local", max_parallel: 
 
 # -------------------------------------------------------------------------------------------- assemble
 def method_key(method: Method) -> str:
-    """File stem of a method's results: ``<variant>-<subset label>``."""
-    return f"{method.variant}-{method.label}"
+    """File stem of a method's results: ``<variant>-<subset label>`` (an evaluation-only method: its variant)."""
+    return method.variant if method.variant in EVAL_ONLY else f"{method.variant}-{method.label}"
 
 
 def assemble(spec: SweepSpec, out: Path, models: dict[str, Path], jobs: int | None = None) -> list[Path]:

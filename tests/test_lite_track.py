@@ -4,7 +4,6 @@
 from __future__ import annotations
 
 import copy
-import hashlib
 import json
 from pathlib import Path
 
@@ -12,6 +11,7 @@ import pytest
 
 from dexbench.cli import main
 from dexbench.eval.leaderboard import build_sections, is_ranked
+from dexbench.eval.policy import model_sha256
 from dexbench.eval.protocol import LITE_ENV_KWARGS, TRACKS, training_issues
 from dexbench.eval.validation import ResultValidationError, load_result, validate_result
 from dexbench.objects import LITE_TRAIN_OBJECTS, SPLITS, TRAIN_OBJECTS
@@ -97,7 +97,7 @@ def test_lite_references_are_committed_with_three_runs_each():
             folder = ROOT / Path(run["policy"]).parent
             assert folder.parent == CHECKPOINTS and (folder / "dexbench_policy.json").is_file(), run["policy"]
             assert (folder / "model.zip").stat().st_size <= 2_000_000
-            assert hashlib.sha256((folder / "model.zip").read_bytes()).hexdigest() == run["model_sha256"]
+            assert model_sha256(str(folder / "model.zip")) == run["model_sha256"]  # the evaluated file, unchanged
 
 
 def test_lite_table_has_the_gap_and_the_probability_of_improvement():
@@ -121,6 +121,11 @@ def test_a_committed_checkpoint_rescores_exactly(tmp_path):
     """Re-evaluate one reference checkpoint on three held-out objects: the committed run's results, exactly."""
     name, doc = next((n, d) for n, d in _lite_entries().items()
                      if d["method"]["name"].startswith("vanilla") and d["task"]["split"] == "test")  # fmt: skip
+    import mujoco
+
+    if mujoco.__version__ != doc["libraries"]["mujoco"]:
+        pytest.skip(f"the entry was evaluated on mujoco {doc['libraries']['mujoco']}, this is {mujoco.__version__}: "
+                    "exact results need the same engine")  # fmt: skip
     run = doc["runs"][0]
     objects = [r["object"] for r in doc["results"]][:3]
     out = tmp_path / "rescore.json"
