@@ -16,8 +16,8 @@ from typing import Any
 from baselines.sweep_spec import EVAL_ONLY, SPEC_FORMAT, Job, Method, SweepSpec, SweepSpecError, load_spec
 
 EXECUTORS = ("local", "slurm", "debug")
-#: Measured rates the dry run estimates compute from (``baselines/results/sweep_rates.json``).
-RATES_FILE = Path(__file__).resolve().parent / "results" / "sweep_rates.json"
+#: Measured rates the dry run estimates compute from (package data of ``baselines``; ``benchmarks/sweep_rates.py``).
+RATES_RESOURCE = "sweeps/rates.json"
 
 
 # ------------------------------------------------------------------------------------------------ jobs
@@ -212,8 +212,12 @@ def spec_record(spec: SweepSpec) -> dict[str, Any]:
 
 
 # ----------------------------------------------------------------------------------------------- dry run
-def load_rates(path: Path = RATES_FILE) -> dict[str, Any]:
+def load_rates(path: Path | None = None) -> dict[str, Any]:
     """The measured rates (core-seconds per env step by variant and network, encoder samples per core-second)."""
+    from importlib import resources
+
+    if path is None:
+        return json.loads(resources.files("baselines").joinpath(RATES_RESOURCE).read_text(encoding="utf-8"))
     return json.loads(Path(path).read_text(encoding="utf-8"))
 
 

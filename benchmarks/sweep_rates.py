@@ -1,4 +1,4 @@
-"""The measured rates behind ``dexbench train sweep --dry-run``: ``baselines/results/sweep_rates.json``.
+"""The measured rates behind ``dexbench train sweep --dry-run``: ``baselines/sweeps/rates.json``.
 
 Every rate is computed from a committed measurement, named beside it:
 
@@ -66,7 +66,7 @@ def rates() -> dict[str, object]:
 def main(argv: list[str] | None = None) -> int:
     """Write the rates file (``--out``)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default=str(RESULTS / "sweep_rates.json"))
+    parser.add_argument("--out", default=str(ROOT / "baselines" / "sweeps" / "rates.json"))
     args = parser.parse_args(argv)
     Path(args.out).write_text(json.dumps(rates(), indent=1) + "\n")
     print(args.out)
