@@ -150,8 +150,8 @@ def run_jobs(spec: SweepSpec, out: Path, executor: str = "local", max_parallel: 
 
 # -------------------------------------------------------------------------------------------- assemble
 def method_key(method: Method) -> str:
-    """File stem of a method's results: ``<variant>-<subset label>`` (an evaluation-only method: its variant)."""
-    return method.variant if method.variant in EVAL_ONLY else f"{method.variant}-{method.label}"
+    """File stem of a method's results: ``<kind>-<subset label>`` (an evaluation-only method: its variant)."""
+    return method.variant if method.variant in EVAL_ONLY else f"{method.kind}-{method.label}"
 
 
 def assemble(spec: SweepSpec, out: Path, models: dict[str, Path], jobs: int | None = None) -> list[Path]:
@@ -169,7 +169,7 @@ def assemble(spec: SweepSpec, out: Path, models: dict[str, Path], jobs: int | No
         elif method.per_object:
             continue  # oracles: each evaluated on its own object (not a split result)
         else:
-            policies = [str(models[f"{method.variant}-{method.label}-s{seed}"]) for seed in spec.seeds]
+            policies = [str(models[f"{method.kind}-{method.label}-s{seed}"]) for seed in spec.seeds]
         for split in spec.eval_splits:
             target = out / "results" / f"{method_key(method)}--{split}.json"
             if not target.is_file():

@@ -66,6 +66,11 @@ class Method:
     per_object: bool = False
     clean: bool = False
 
+    @property
+    def kind(self) -> str:
+        """``<variant>`` or ``<variant>-clean``: the first part of its job keys and result file names."""
+        return f"{self.variant}-clean" if self.clean else self.variant
+
 
 @dataclass(frozen=True)
 class Job:
@@ -111,7 +116,7 @@ class SweepSpec:
             groups = [(n,) for n in method.objects] if method.per_object else [tuple(method.objects)]
             for objects in groups:
                 label = objects[0] if method.per_object else method.label
-                out.extend(Job(f"{method.variant}-{label}-s{seed}", method, objects, seed) for seed in self.seeds)
+                out.extend(Job(f"{method.kind}-{label}-s{seed}", method, objects, seed) for seed in self.seeds)
         return out
 
     def config(self, job: Job) -> Any:

@@ -47,7 +47,7 @@ def _spec(tmp_path: Path, text: str, name: str = "spec.toml") -> Path:
 
 
 def test_committed_specs_have_their_grids_and_dry_run_estimates(capsys):
-    jobs = {"lite": 6, "paper_oracles": 85 * 3, "paper_multitask": 6, "paper_scaling": 18}
+    jobs = {"lite": 9, "paper_oracles": 85 * 3, "paper_multitask": 6, "paper_scaling": 18}
     for name, count in jobs.items():
         spec = load_spec(SPECS / f"{name}.toml")
         assert len(spec.jobs()) == count, name

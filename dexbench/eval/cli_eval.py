@@ -204,14 +204,11 @@ def _runs(args: argparse.Namespace, cards: list[PolicyCard | None]) -> list[RunR
     return runs
 
 
-def check_track(track: str, task: str, method: MethodInfo, runs: list[RunRecord]) -> None:
-    """Refuse an evaluation for a task ``track`` has no table for, or training that breaks its rules.
+def check_track(track: str, method: MethodInfo, runs: list[RunRecord]) -> None:
+    """Refuse an evaluation whose declared training breaks ``track``'s rules (its objects, its env-step budget).
 
-    The rules: the training objects and the env-step budget; the error is one line naming the rule.
+    The error is one line naming the rule (a task the track has no table for is refused with the settings).
     """
-    if not track_offers(track, task):
-        offered = ", ".join(TRACKS[track]["tasks"])
-        raise ValueError(f"--track {track} ranks the {offered} task only; evaluate task {task!r} on another track")
     issues = training_issues(track, method.training_objects, [run.training_env_steps for run in runs])
     if issues:
         raise ValueError(f"--track {track}: the declared training does not fit the track: {'; '.join(issues)} "
@@ -324,7 +321,7 @@ def prepare_request(args: argparse.Namespace, objects: tuple[str, ...]) -> EvalR
     method = _method(args, cards)
     settings, runs = _settings(args, cards[0]), _runs(args, cards)
     track = getattr(args, "track", DEFAULT_TRACK)
-    check_track(track, settings.task, method, runs)
+    check_track(track, method, runs)
     inputs = _inputs(list(args.policy))
     progress = None if is_stdout(out) else progress_path(out)
     check_out_path(out, inputs=inputs)
