@@ -101,9 +101,23 @@ def build_model(obj: ObjectGeometry) -> mujoco.MjModel:
     return build_mjspec(obj).compile()
 
 
-def render_camera() -> mujoco.MjvCamera:
-    """The free camera every ``rgb_array`` render uses: the palm and the goal marker beside it."""
+#: Named render cameras (``env.render(camera=name)``): free cameras as (look-at offset from the palm's object
+#: position in metres, distance, azimuth, elevation in degrees). ``default`` shows the palm and the goal marker
+#: beside it; ``top`` looks straight down on the palm; ``side`` and ``front`` look across it at object height.
+CAMERAS: dict[str, tuple[tuple[float, float, float], float, float, float]] = {
+    "default": ((0.07, 0.03, 0.17), 0.5, 55.0, -25.0),
+    "top": ((0.0, 0.0, 0.12), 0.35, 90.0, -89.9),
+    "side": ((0.0, 0.0, 0.12), 0.35, 0.0, -10.0),
+    "front": ((0.0, 0.0, 0.12), 0.35, 90.0, -10.0),
+}
+
+
+def render_camera(name: str = "default") -> mujoco.MjvCamera:
+    """The free camera ``name`` of :data:`CAMERAS` (``ValueError`` naming the known ones for another name)."""
+    if name not in CAMERAS:
+        raise ValueError(f"camera {name!r:.40} is not a dexbench camera; known: {sorted(CAMERAS)}")
+    (dx, dy, z), distance, azimuth, elevation = CAMERAS[name]
     camera = mujoco.MjvCamera()
-    camera.lookat[:] = (hand.OBJECT_XY[0] + 0.07, hand.OBJECT_XY[1] + 0.03, 0.17)
-    camera.distance, camera.azimuth, camera.elevation = 0.5, 55.0, -25.0
+    camera.lookat[:] = (hand.OBJECT_XY[0] + dx, hand.OBJECT_XY[1] + dy, z)
+    camera.distance, camera.azimuth, camera.elevation = distance, azimuth, elevation
     return camera

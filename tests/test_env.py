@@ -238,6 +238,30 @@ def test_render_rgb_array_shows_goal_marker():
     env.close()
 
 
+def test_named_cameras_and_depth():
+    from dexbench.scene import CAMERAS
+
+    env = gym.make(env_id("cube"), collision="convex_hull", render_mode="rgb_array", width=64, height=48)
+    env.reset(seed=0)
+    try:
+        frames = {name: env.unwrapped.render(camera=name) for name in CAMERAS}
+    except mujoco.FatalError as err:
+        pytest.skip(f"offscreen GL unavailable: {err}")
+    assert set(frames) == {"default", "top", "side", "front"}
+    assert all(f.shape == (48, 64, 3) and f.std() > 5 for f in frames.values())
+    assert not np.array_equal(frames["top"], frames["side"])  # different views
+    assert np.array_equal(frames["default"], env.render())  # render() is the default camera
+    with pytest.raises(ValueError, match="known: \\['default', 'front', 'side', 'top'\\]"):
+        env.unwrapped.render(camera="birdseye")
+    env.close()
+    depth = gym.make(env_id("cube"), collision="convex_hull", render_mode="depth_array", width=64, height=48)
+    depth.reset(seed=0)
+    image = depth.render()
+    assert image.shape == (48, 64) and image.dtype == np.float32
+    assert 0.1 < float(image.min()) < float(image.max())  # metres: the palm is nearer than the floor
+    depth.close()
+
+
 def test_easy_preset_needs_a_turn():
     env = gym.make(env_id("cube"), collision="convex_hull", config=EASY)
     for seed in range(4):

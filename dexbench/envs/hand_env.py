@@ -92,12 +92,13 @@ class DexHandEnv(gym.Env):
             the full mesh, the original code's collision geometry).
         reward_type: ``"sparse"`` (1 within ``success_threshold`` rad, else 0) or ``"dense"`` (minus angle).
         config: the task's config (e.g. a :class:`~dexbench.tasks.rotate.RotateConfig`) or a dict of overrides.
-        render_mode: ``None`` or ``"rgb_array"`` (offscreen; set ``MUJOCO_GL=egl`` or ``osmesa`` headless).
+        render_mode: ``None``, ``"rgb_array"`` or ``"depth_array"`` (offscreen; set ``MUJOCO_GL=egl`` or ``osmesa``
+            headless); ``render(camera=...)`` picks a camera of :data:`dexbench.scene.CAMERAS`.
         width: image width for rendering.
         height: image height for rendering.
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 25}
+    metadata = {"render_modes": ["rgb_array", "depth_array"], "render_fps": 25}
 
     def __init__(
         self,
@@ -292,15 +293,20 @@ class DexHandEnv(gym.Env):
         return False
 
     # ------------------------------------------------------------------------------------------ render
-    def render(self) -> np.ndarray | None:
-        """An RGB image (height, width, 3) of the hand, the object and the translucent goal copy."""
+    def render(self, camera: str = "default") -> np.ndarray | None:
+        """An image of the hand, the object and the translucent goal copy, from a camera of ``scene.CAMERAS``.
+
+        ``rgb_array``: RGB (height, width, 3) uint8; ``depth_array``: depth (height, width) float32 in metres.
+        """
         if self.render_mode is None:
             gym.logger.warn("render() called without render_mode; pass render_mode='rgb_array'")
             return None
+        view = scene.render_camera(camera)
         if self._renderer is None:
             self._renderer = mujoco.Renderer(self.model, height=self.height, width=self.width)
-            self._camera = scene.render_camera()
-        self._renderer.update_scene(self.data, camera=self._camera)
+            if self.render_mode == "depth_array":
+                self._renderer.enable_depth_rendering()
+        self._renderer.update_scene(self.data, camera=view)
         return self._renderer.render()
 
     def close(self) -> None:

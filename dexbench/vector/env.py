@@ -22,7 +22,7 @@ from dexbench import scene
 from dexbench.backends import DEFAULT_BACKEND, backend_class, check_backend
 from dexbench.backends.base import SimBackend
 from dexbench.checks import is_int
-from dexbench.envs.hand_env import DexHandEnv, check_render_args
+from dexbench.envs.hand_env import check_render_args
 from dexbench.envs.multi import OBJECT_SAMPLINGS, ObjectSampling
 from dexbench.geometry import CollisionMode, check_collision_mode
 from dexbench.objects import get_object, objects_of
@@ -113,7 +113,7 @@ class DexHandVectorEnv(VectorEnv):
             max_episode_steps = self.task.max_episode_steps
         self._check_args(num_envs, object_sampling, max_episode_steps)
         check_reward_type(reward_type)
-        check_render_args(render_mode, width, height, DexHandEnv.metadata["render_modes"])
+        check_render_args(render_mode, width, height, self.metadata["render_modes"])
         check_collision_mode(collision)
         check_backend(backend)
         self.num_envs = int(num_envs)
@@ -381,13 +381,14 @@ class DexHandVectorEnv(VectorEnv):
             return None
         return tuple(self.render_sub_env(i) for i in range(self.num_envs))
 
-    def render_sub_env(self, index: int) -> np.ndarray:
-        """An RGB image (height, width, 3) of sub-env ``index``, with the single env's camera."""
+    def render_sub_env(self, index: int, camera: str = "default") -> np.ndarray:
+        """An RGB image (height, width, 3) of sub-env ``index``, from a camera of ``scene.CAMERAS``."""
+        view = scene.render_camera(camera)
         name = self._object_of(index)
         renderer = self._renderers.get(name)
         if renderer is None:
             renderer = self._renderers[name] = mujoco.Renderer(self._sims[name].model, self.height, self.width)
-        renderer.update_scene(self.get_data(index), camera=scene.render_camera())
+        renderer.update_scene(self.get_data(index), camera=view)
         return renderer.render()
 
     def close_extras(self, **kwargs: Any) -> None:
