@@ -257,7 +257,7 @@ def _add_eval_parser(sub: argparse._SubParsersAction) -> None:
                     "- writes it to stdout (no resume)")  # fmt: skip
     ev.add_argument("--method-name", help="name on the leaderboard (default: the policy card's, else the spec)")
     ev.add_argument("--algorithm", help="algorithm label (default: the policy card's, else the spec)")
-    ev.add_argument("--training-objects", help="none | train | test | all | comma-separated object names "
+    ev.add_argument("--training-objects", help="none | train | test | all | lite | comma-separated object names "
                     "(default: the policy cards')")  # fmt: skip
     ev.add_argument("--training-env-steps", type=nonnegative_int, help="declared training env steps per run "
                     "(default: the policy cards', else 0)")  # fmt: skip

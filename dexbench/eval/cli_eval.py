@@ -148,7 +148,8 @@ def _training_objects(value: str | None, cards: list[PolicyCard | None]) -> str 
     else:
         names = tuple(n for n in re.split(r"[,\s]+", value.strip()) if n)
         if not names or len(set(names)) != len(names):
-            raise ValueError(f"--training-objects {value!r:.100}: none | train | test | all | distinct object names")
+            raise ValueError(f"--training-objects {value!r:.100}: none | train | test | all | lite | distinct object "
+                             "names")  # fmt: skip
         objects_of(list(names))  # unknown names: a clear error naming the closest
     for split, members in SPLITS.items():
         if names == tuple(members):
