@@ -206,7 +206,15 @@ def run_train(args: argparse.Namespace) -> int:
 
 def run_sweep_command(args: argparse.Namespace) -> int:
     """``dexbench train sweep``: check the spec, then the dry run or the sweep."""
-    from baselines.sweep import SweepSpecError, estimate, format_estimate, load_spec, parallel_default, run_sweep
+    from baselines.sweep import (
+        SweepJobError,
+        SweepSpecError,
+        estimate,
+        format_estimate,
+        load_spec,
+        parallel_default,
+        run_sweep,
+    )
 
     try:
         spec = load_spec(args.spec)
@@ -222,7 +230,11 @@ def run_sweep_command(args: argparse.Namespace) -> int:
         return 0
     if importlib.util.find_spec("submitit") is None:
         return _fail(ValueError("train sweep needs submitit: pip install 'dexbench[train]'"))
-    results = run_sweep(spec, out, args.executor, args.max_parallel or parallel_default(spec), args.eval_jobs)
+    try:
+        results = run_sweep(spec, out, args.executor, args.max_parallel or parallel_default(spec), args.eval_jobs)
+    except SweepJobError as err:
+        print(f"dexbench train sweep: {err}", file=sys.stderr)
+        return 1
     for path in results:
         print(path)
     return 0

@@ -16,6 +16,20 @@ from typing import Any
 from baselines.sweep_spec import EVAL_ONLY, SPEC_FORMAT, Job, Method, SweepSpec, SweepSpecError, load_spec
 
 EXECUTORS = ("local", "slurm", "debug")
+
+
+class SweepJobError(RuntimeError):
+    """A job of the sweep failed: one line naming the job and its log (the sweep can be run again to resume)."""
+
+
+def _result(key: str, handle: Any) -> Path:
+    try:
+        return Path(handle.result())
+    except Exception as err:  # submitit's FailedJobError, or the job's own error on the debug executor
+        where = getattr(getattr(handle, "paths", None), "stderr", None)
+        first = next((line for line in str(err).splitlines() if line.strip()), type(err).__name__)
+        raise SweepJobError(f"job {key} failed ({first[:200]}); its log: {where}; run the sweep again to resume "
+                            "the others") from None  # fmt: skip
 #: Measured rates the dry run estimates compute from (package data of ``baselines``; ``benchmarks/sweep_rates.py``).
 RATES_RESOURCE = "sweeps/rates.json"
 
@@ -129,7 +143,7 @@ def run_jobs(spec: SweepSpec, out: Path, executor: str = "local", max_parallel: 
     ex = make_executor(executor, spec, out)
     if executor == "debug":
         for job in todo:
-            done[job.key] = Path(ex.submit(SweepJob(spec, job, out)).result())
+            done[job.key] = _result(job.key, ex.submit(SweepJob(spec, job, out)))
         return done
     limit = len(todo) if executor == "slurm" else max(1, max_parallel or 1)
     running: dict[str, Any] = {}
@@ -141,7 +155,7 @@ def run_jobs(spec: SweepSpec, out: Path, executor: str = "local", max_parallel: 
             log(f"submitted {job.key} ({running[job.key].job_id})")
         for key, handle in list(running.items()):
             if handle.done():
-                done[key] = Path(handle.result())  # a failed job raises here with its log's traceback
+                done[key] = _result(key, handle)
                 del running[key]
                 log(f"finished {key} ({len(done)} of {len(jobs)})")
         time.sleep(0.5)
@@ -280,5 +294,6 @@ def parallel_default(spec: SweepSpec) -> int:
     return max(1, (os.cpu_count() or 1) // int(spec.resources.get("cpus_per_job", 1)))
 
 
-__all__ = ["EXECUTORS", "Job", "Method", "SweepJob", "SweepSpec", "SweepSpecError", "assemble", "estimate",
+__all__ = ["EXECUTORS", "Job", "Method", "SweepJob", "SweepJobError", "SweepSpec", "SweepSpecError", "assemble",
+           "estimate",
            "format_estimate", "load_spec", "run_job", "run_jobs", "run_sweep"]  # fmt: skip

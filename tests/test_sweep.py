@@ -158,3 +158,14 @@ def test_the_baselines_readme_states_the_dry_run_estimates():
         text = f"{hours:.1f}" if hours < 100 else f"{hours:,.0f}"
         row = next(line for line in readme.splitlines() if f"`baselines/sweeps/{name}.toml`" in line)
         assert row.rstrip(" |").endswith(f"{text} core-hours"), (name, text, row)
+
+
+def test_a_failed_job_is_one_line_naming_it(tmp_path, capsys):
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not an encoder")
+    text = TINY.replace("seeds = [0, 1]", "seeds = [0]") + f'\n[[methods]]\nvariant = "geometry"\nencoder = "{bad}"\n'
+    text = text.replace('[[methods]]\nvariant = "multitask"\nobjects = ["cube", "mug"]\n', "")
+    text = text.replace('[[methods]]\nvariant = "oracle"\nobjects = ["cube"]\n', "")
+    code = main(["train", "sweep", str(_spec(tmp_path, text)), "--executor", "debug", "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 1 and err[-1].startswith("dexbench train sweep: job geometry-") and "failed" in err[-1], err
