@@ -6,7 +6,9 @@ A sweep spec is a TOML file (format :data:`SPEC_FORMAT`, read by :func:`load_spe
     name = "lite-references"
     budget = "lite"               # baselines.configs.BUDGETS: the configs, env settings and track
     seeds = [0, 1, 2]
-    eval_splits = ["test", "lite"]
+    eval_splits = ["test", "lite"]  # one result file per method and split; [] evaluates nothing
+    # optional: task = "rotate", eval_jobs = 2 (evaluation workers), eval_episodes = N (not the track's: unranked),
+    # total_env_steps = N and checkpoint_every = N (override the budget's), checkpoints_dir = "folder" (relative)
 
     [[methods]]
     variant = "multitask"         # oracle | multitask | geometry | random | zero
@@ -15,16 +17,21 @@ A sweep spec is a TOML file (format :data:`SPEC_FORMAT`, read by :func:`load_spe
     [[methods]]
     variant = "geometry"
     encoder = "pretrain"          # one encoder per seed, pre-trained by the budget's rules, inside the job
+    clean = true                  # optional: without the original's quirks (baselines.configs.CLEAN_CHANGES)
+    name = "my method"            # optional: the leaderboard name (default: the policy card's)
 
     [resources]
     cpus_per_job = 2              # torch threads and Slurm cpus_per_task
     timeout_min = 120
+    mem_gb = 8
+
+    [slurm]                       # optional: submitit's slurm_* parameters, e.g. partition = "cpu"
 
 Every (method, subset, seed) is one job whose run folder is ``<out>/runs/<job>``; a job that finds its folder
 continues it (``train(..., resume=True)``), and a finished one is skipped, so a killed or pre-empted sweep
-re-run with the same command loses nothing but the cycles since the last checkpoint. Jobs are
-:class:`submitit.helpers.Checkpointable`: on Slurm, a pre-empted or timed-out job is requeued and resumes the same
-way. When a method's runs are done, the sweep evaluates them together under the budget's track
+re-run with the same command loses nothing but the cycles since the last checkpoint. Jobs have submitit's
+``checkpoint`` hook (as :class:`submitit.helpers.Checkpointable`): on Slurm, a pre-empted or timed-out job is
+requeued and resumes the same way. When a method's runs are done, the sweep evaluates them together under the budget's track
 (``dexbench eval --policy RUN1 --policy RUN2 ...``): one leaderboard result file per method and split in
 ``<out>/results``. ``random`` and ``zero`` methods are evaluation only (one run per seed).
 
