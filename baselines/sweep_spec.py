@@ -28,12 +28,12 @@ A sweep spec is a TOML file (format :data:`SPEC_FORMAT`, read by :func:`load_spe
     [slurm]                       # optional: submitit's slurm_* parameters, e.g. partition = "cpu"
 
 Every (method, subset, seed) is one job whose run folder is ``<out>/runs/<job>``; a job that finds its folder
-continues it (``train(..., resume=True)``), and a finished one is skipped, so a killed or pre-empted sweep
-re-run with the same command loses nothing but the cycles since the last checkpoint. Jobs have submitit's
-``checkpoint`` hook (as :class:`submitit.helpers.Checkpointable`): on Slurm, a pre-empted or timed-out job is
-requeued and resumes the same way. When a method's runs are done, the sweep evaluates them together under the budget's track
-(``dexbench eval --policy RUN1 --policy RUN2 ...``): one leaderboard result file per method and split in
-``<out>/results``. ``random`` and ``zero`` methods are evaluation only (one run per seed).
+continues it (``train(..., resume=True)``), and a finished one is skipped, so a killed or pre-empted sweep re-run
+with the same command loses nothing but the cycles since the last checkpoint. Jobs have submitit's ``checkpoint``
+hook (as :class:`submitit.helpers.Checkpointable`): on Slurm, a pre-empted or timed-out job is requeued and resumes
+the same way. When a method's runs are done, the sweep evaluates them together under the budget's track (``dexbench
+eval --policy RUN1 --policy RUN2 ...``): one leaderboard result file per method and split in ``<out>/results``.
+``random`` and ``zero`` methods are evaluation only (one run per seed).
 
 Executors: ``local`` (submitit's local executor, one process per job, at most ``--max-parallel`` at once),
 ``slurm`` (submitit's Slurm executor, with the spec's ``[slurm]`` table as its parameters) and ``debug`` (in
