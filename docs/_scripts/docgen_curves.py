@@ -28,6 +28,7 @@ EXPERIMENTS = {
 METHODS = {
     "multitask": "multi-task DDPG+HER",
     "geometry": "geometry-aware (PointNet encoder)",
+    "geometry-clean": "geometry-aware, clean (without the original's quirks)",
     "multitask_replay22966": "multi-task, replay ratio 22.966",
     "check_cube": "DDPG+HER (short preset)",
     "cube_short": "DDPG+HER (SB3)",
@@ -42,7 +43,7 @@ def _runs() -> dict[str, dict[str, list[Path]]]:
         experiment, _, method = stem.partition("_")
         out.setdefault(experiment, {}).setdefault(method or experiment, []).append(path)
     for path in sorted((CURVES / "lite").glob("*-lite-s*.csv")) if (CURVES / "lite").is_dir() else []:
-        out.setdefault("lite", {}).setdefault(path.stem.split("-")[0], []).append(path)  # <variant>-lite-s<k>.csv
+        out.setdefault("lite", {}).setdefault(path.stem.rsplit("-lite-", 1)[0], []).append(path)  # <kind>-lite-s<k>
     return out
 
 

@@ -68,14 +68,24 @@ def _spearman(x: list[float], y: list[float]) -> float:
 
 
 def gen_lite_gain() -> None:
-    """``_generated/lite_gain.md`` (and its figure), or a note when the two entries are not committed."""
+    """``_generated/lite_gain.md`` (a figure per geometry-aware entry), or a note when the entries are missing."""
     entries = _lite_test_entries()
     vanilla = next((d for n, d in entries.items() if n.startswith(VANILLA)), None)
-    geometry = next((d for n, d in entries.items() if n.startswith(GEOMETRY)), None)
-    if vanilla is None or geometry is None:
+    geometry = [(n, d) for n, d in sorted(entries.items()) if n.startswith(GEOMETRY)]
+    if vanilla is None or not geometry:
         _write(OUT / "lite_gain.md", "```{note}\nThe per-object gain is drawn once the Lite track's vanilla and "
                "geometry-aware entries are committed.\n```\n")  # fmt: skip
         return
+    parts = [_gain_figure(vanilla, name, doc, index) for index, (name, doc) in enumerate(geometry)]
+    _write(OUT / "lite_gain.md", "\n".join(parts))
+
+
+def _objects(n: int) -> str:
+    return f"{n} object" if n == 1 else f"{n} objects"
+
+
+def _gain_figure(vanilla: dict[str, Any], name: str, geometry: dict[str, Any], index: int) -> str:
+    """One entry's figure and its finding (Markdown)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -90,20 +100,19 @@ def gen_lite_gain() -> None:
     ax.set_yticks(range(len(gain)), labels, fontsize=7)
     ax.invert_yaxis()
     ax.axvline(0, color="black", lw=0.8)
-    ax.set(xlabel="geometry-aware minus vanilla final success (held-out object; convexity in brackets)")
+    ax.set(xlabel="minus vanilla: final success per held-out object (convexity in brackets)", title=name)
     ax.grid(axis="x", alpha=0.3)
     fig.tight_layout()
-    fig.savefig(OUT / "lite_gain.png")
+    fig.savefig(OUT / f"lite_gain_{index}.png")
     plt.close(fig)
     ahead, behind = sum(g > 0 for g, _ in gain), sum(g < 0 for g, _ in gain)
     pairs = [(g, shape[o]) for g, o in gain if shape[o] is not None]
     rho = _spearman([p[0] for p in pairs], [p[1] for p in pairs])
-    text = (f"```{{figure}} /_generated/lite_gain.png\n:alt: per-object gain of the geometry-aware policy, Lite "
-            f"track\n\nThe {len(gain)} held-out objects ranked by the geometry-aware minus the vanilla multi-task "
-            f"entry's final success (mean over {len(vanilla['runs'])} and {len(geometry['runs'])} runs x 5 "
-            "episodes).\n```\n\n"
-            f"The geometry-aware policy is ahead on {ahead} objects, behind on {behind} and level on "
-            f"{len(gain) - ahead - behind}. Spearman's rank correlation of the gain with convexity (mesh volume "
-            f"over convex-hull volume, {len(pairs)} watertight meshes) is {rho:+.2f}; the paper's finding, larger "
-            "gains on irregular shapes, predicts a negative correlation.\n")  # fmt: skip
-    _write(OUT / "lite_gain.md", text)
+    return (f"```{{figure}} /_generated/lite_gain_{index}.png\n:alt: per-object gain of {name}, Lite track\n\n"
+            f"The {len(gain)} held-out objects ranked by `{name}` minus the vanilla multi-task entry's final "
+            f"success (mean over {len(geometry['runs'])} and {len(vanilla['runs'])} runs x 5 episodes).\n```\n\n"
+            f"`{name}` is ahead on {_objects(ahead)}, behind on {_objects(behind)} and level on "
+            f"{_objects(len(gain) - ahead - behind)}. "
+            f"Spearman's rank correlation of the gain with convexity (mesh volume over convex-hull volume, "
+            f"{len(pairs)} watertight meshes) is {rho:+.2f}; the paper's finding, larger gains on irregular shapes, "
+            "predicts a negative correlation.\n")  # fmt: skip
