@@ -312,6 +312,26 @@ def _cmd_leaderboard_build(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_leaderboard_scores(args: argparse.Namespace) -> int:
+    from dexbench.eval.leaderboard import LeaderboardError, score_dict
+    from dexbench.eval.outputs import check_out_path, write_output
+    from dexbench.eval.validation import ResultValidationError, load_result
+
+    try:
+        inputs = [Path(f) for f in args.files]
+        check_out_path(args.out, inputs=inputs)
+        docs = [(str(path), load_result(path)) for path in inputs]
+        text = json.dumps(score_dict(docs), indent=1) + "\n"
+    except ResultValidationError as err:
+        print(str(err).splitlines()[0], file=sys.stderr)
+        return 2
+    except (LeaderboardError, ValueError) as err:
+        print(f"dexbench leaderboard scores: {err}", file=sys.stderr)
+        return 2
+    write_output(args.out, text, inputs=inputs)
+    return 0
+
+
 def _cmd_leaderboard_schema(args: argparse.Namespace) -> int:
     from dexbench.eval.outputs import check_out_path, is_stdout, write_output
     from dexbench.eval.schema import schema_text
@@ -342,6 +362,10 @@ def _add_leaderboard_parser(sub: argparse._SubParsersAction) -> None:
     bld.add_argument("--root", default="leaderboard", help=root_help)
     bld.add_argument("--out", help="write the table here (- or none: stdout); never into the leaderboard's data")
     bld.set_defaults(func=_cmd_leaderboard_build)
+    scs = lb.add_parser("scores", help="rliable's score dict (runs x objects per method) of result files, as JSON")
+    scs.add_argument("files", nargs="+", help="validated result files on the same objects (e.g. the test split)")
+    scs.add_argument("--out", default="-", help="write it here (default -: stdout)")
+    scs.set_defaults(func=_cmd_leaderboard_scores)
     sch = lb.add_parser("schema", help="print the JSON Schema of result files (the one the package validates with)")
     sch.add_argument("--out", help="write it here instead of stdout (a checkout keeps it in leaderboard/schema.json)")
     sch.set_defaults(func=_cmd_leaderboard_schema)

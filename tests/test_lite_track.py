@@ -135,3 +135,23 @@ def test_a_committed_checkpoint_rescores_exactly(tmp_path):
     for entry in doc["results"][:3]:
         committed = {k: v for k, v in entry["runs"][0].items() if k != "run"}
         assert {k: v for k, v in again[entry["object"]].items() if k != "run"} == committed, (name, entry["object"])
+
+
+def test_score_dict_of_the_lite_entries(tmp_path, capsys):
+    import numpy as np
+
+    from dexbench.eval.stats import iqm
+
+    files = sorted(str(p) for p in ENTRIES.glob("*--lite-test.json"))
+    out = tmp_path / "scores.json"
+    assert main(["leaderboard", "scores", *files, "--out", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    assert doc["format"] == "dexbench-scores/1" and doc["track"] == "lite" and len(doc["objects"]) == 29
+    for path in files:
+        entry = load_result(path)
+        scores = np.asarray(doc["scores"][entry["method"]["name"]])
+        assert scores.shape == (len(entry["runs"]), 29)
+        assert iqm(scores) == pytest.approx(entry["aggregates"]["final_success"]["iqm"]["estimate"], abs=1e-12)
+    mixed = [files[0], str(ENTRIES / "random--test.json")]
+    assert main(["leaderboard", "scores", *mixed]) == 2
+    assert "one track's" in capsys.readouterr().err

@@ -343,6 +343,44 @@ def improvement_table(rows: list[dict[str, Any]]) -> str:
     return text
 
 
+#: The format of ``dexbench leaderboard scores`` output.
+SCORES_FORMAT = "dexbench-scores/1"
+
+
+def score_dict(docs: list[tuple[str, dict[str, Any]]], metric: str = "successes") -> dict[str, Any]:
+    """The score dict rliable takes, of results on one task, track and object set: ``{method: (runs, objects)}``.
+
+    ``docs``: ``(source, result)`` pairs (the source, e.g. a file name, names a result in errors); every result must
+    cover the same objects of the same task and track, each method once (a one-line ``LeaderboardError``
+    otherwise). The matrices are per-run rates of ``metric`` (final success by default), the columns in the first
+    result's object order; ``{k: numpy.asarray(v) ...}`` of them is what ``rliable.library.get_interval_estimates``
+    takes.
+    """
+    from dexbench.eval.aggregates import score_matrix
+
+    if not docs:
+        raise LeaderboardError("no result files given")
+    first_source, first = docs[0]
+    objects = [r["object"] for r in first["results"]]
+    scores: dict[str, Any] = {}
+    sources: dict[str, str] = {}
+    for source, doc in docs:
+        same_objects = sorted(r["object"] for r in doc["results"]) == sorted(objects)
+        if doc["task"]["family"] != first["task"]["family"] or not same_objects:
+            raise LeaderboardError(f"{source} covers other objects or another task than {first_source}; a score "
+                                   "dict compares methods on the same ones")  # fmt: skip
+        if result_track(doc) != result_track(first):
+            raise LeaderboardError(f"{source} is on the {result_track(doc)} track, {first_source} on the "
+                                   f"{result_track(first)} track; a score dict compares one track's")  # fmt: skip
+        label = doc["method"]["name"]
+        if label in scores:
+            raise LeaderboardError(f"{source} and {sources[label]} are both method {label!r}; give each method once")
+        by_object = {r["object"]: r for r in doc["results"]}
+        scores[label], sources[label] = score_matrix([by_object[o] for o in objects], metric).tolist(), source
+    return {"format": SCORES_FORMAT, "task": first["task"]["family"], "track": result_track(first),
+            "metric": metric, "objects": objects, "scores": scores}  # fmt: skip
+
+
 UNRANKED_HEADER = (
     "\nUnranked results (a custom object list such as a single-object oracle, or non-default evaluation "
     "settings):\n\n| method | algorithm | split | objects | settings | final success mean [95% CI] | IQM [95% CI] "
