@@ -460,5 +460,5 @@ def build_table(entries_dir: Path | None = None) -> str:
 
 __all__ = [
     "DEFAULT_ROOT", "LeaderboardError", "ResultValidationError", "build_sections", "build_table", "entries_folder",
-    "entry_name", "escape_cell", "is_ranked", "submit", "table_key", "table_title",
+    "entry_name", "escape_cell", "is_ranked", "score_dict", "submit", "table_key", "table_title",
 ]  # fmt: skip
