@@ -16,6 +16,8 @@ from typing import Any
 from baselines.sweep_spec import EVAL_ONLY, SPEC_FORMAT, Job, Method, SweepSpec, SweepSpecError, load_spec
 
 EXECUTORS = ("local", "slurm", "debug")
+#: Measured rates the dry run estimates compute from (package data of ``baselines``; ``benchmarks/sweep_rates.py``).
+RATES_RESOURCE = "sweeps/rates.json"
 
 
 class SweepJobError(RuntimeError):
@@ -30,8 +32,6 @@ def _result(key: str, handle: Any) -> Path:
         first = next((line for line in str(err).splitlines() if line.strip()), type(err).__name__)
         raise SweepJobError(f"job {key} failed ({first[:200]}); its log: {where}; run the sweep again to resume "
                             "the others") from None  # fmt: skip
-#: Measured rates the dry run estimates compute from (package data of ``baselines``; ``benchmarks/sweep_rates.py``).
-RATES_RESOURCE = "sweeps/rates.json"
 
 
 # ------------------------------------------------------------------------------------------------ jobs
