@@ -87,7 +87,9 @@ def _lite_entries() -> dict[str, dict]:
 def test_lite_references_are_committed_with_three_runs_each():
     entries = _lite_entries()
     methods = {d["method"]["name"] for d in entries.values()}
-    assert {"random", "vanilla multi-task (DDPG+HER)", "geometry-aware multi-task (DDPG+HER)"} <= methods
+    assert methods == {"random", "vanilla multi-task (DDPG+HER)", "geometry-aware multi-task (DDPG+HER)",
+                       "geometry-aware multi-task clean (DDPG+HER)"}  # fmt: skip
+    assert len(entries) == 2 * len(methods)  # the held-out split and the training objects
     for name, doc in entries.items():
         assert is_ranked(doc), name
         assert len(doc["runs"]) >= 3 and doc["task"]["split"] in ("test", "lite"), name
@@ -105,7 +107,8 @@ def test_lite_table_has_the_gap_and_the_probability_of_improvement():
     assert ("reorient", "lite") not in sections
     body = sections[("rotate", "lite")]
     assert "gap (train - held-out IQM)" in body and "P(row > column)" in body
-    for name in ("random", "vanilla multi-task (DDPG+HER)", "geometry-aware multi-task (DDPG+HER)"):
+    for name in ("random", "vanilla multi-task (DDPG+HER)", "geometry-aware multi-task (DDPG+HER)",
+                 "geometry-aware multi-task clean (DDPG+HER)"):
         assert f"| {name} |" in body.replace("\\(", "(").replace("\\)", ")").replace("\\+", "+")
 
 
