@@ -176,13 +176,22 @@ def test_step_reward_consistent_with_compute_reward():
 
 
 def test_success_when_object_at_goal():
-    # A goal range of one yaw equal to the initial yaw: the object starts at its goal and zero action keeps it near.
+    # The goal is yaw 0 and the object starts at yaw 0; the settle steps of the reset turn it a little (by an amount
+    # that depends on the seed and on the MuJoCo version), so the test reads where it rests instead of assuming it.
+    from dexbench.rotations import quat_angle_scalar, yaw_quat
+
     env = DexRotateEnv("cube", collision="convex_hull", config={"init_yaw_range": [0.0, 0.0],
                                                                 "goal_yaw_range": [0.0, 0.0]})  # fmt: skip
-    obs, info = env.reset(seed=2, options=None)
-    assert info["rotation_error"] < 0.1 and info["is_success"]
+    np.testing.assert_allclose(env.reset(seed=2)[0]["desired_goal"], [1, 0, 0, 0])
     obs, reward, _, _, info = env.step(np.zeros(20))
-    assert info["rotation_error"] < 0.1 and info["is_success"] and reward == 1.0
+    error = quat_angle_scalar(obs["achieved_goal"], obs["desired_goal"])
+    assert info["rotation_error"] == pytest.approx(error, abs=1e-12)
+    assert info["is_success"] == (error < 0.1) and reward == float(error < 0.1)
+    achieved = obs["achieved_goal"]
+    assert env.compute_reward(achieved, achieved, {}) == 1.0  # at its goal: success, reward 1
+    turned = np.empty(4)
+    mujoco.mju_mulQuat(turned, yaw_quat(0.2), achieved)  # 0.2 rad of yaw away: beyond the 0.1 rad threshold
+    assert env.compute_reward(achieved, turned, {}) == 0.0
 
 
 def test_config_overrides_and_errors():

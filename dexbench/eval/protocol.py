@@ -40,21 +40,22 @@ LITE_ENV_KWARGS: dict[str, Any] = {
 #: families and splits it ranks) and, where it has them, its training rules: the objects a ranked run may train
 #: on (``training_objects``) and its env-step budget (``max_training_env_steps``, per run, every env step the
 #: policy and any pre-trained part of it saw). ``train_split`` is the split of a method's training objects, whose
-#: result gives the table's train column and generalisation gap. ``version`` names the track's definition:
-#: changing any value of a track is a new version.
+#: result gives the table's train column and generalisation gap. ``mujoco``: the engine its reference numbers
+#: come from. ``version`` names the track's definition: changing any value of a track is a new version.
 TRACKS: dict[str, dict[str, Any]] = {
     "full": dict(title="full protocol", version=1, episodes=DEFAULT_EPISODES, max_steps=DEFAULT_MAX_STEPS,
                  env_kwargs=DEFAULT_ENV_KWARGS, tasks=None, ranked_splits=("train", "test", "all"),
-                 train_split="train", training_objects=None, max_training_env_steps=None),
+                 train_split="train", training_objects=None, max_training_env_steps=None, mujoco="4.0.1"),
     "lite": dict(title="Lite", version=1, episodes=DEFAULT_EPISODES, max_steps=DEFAULT_MAX_STEPS,
                  env_kwargs=LITE_ENV_KWARGS, tasks=("rotate",), ranked_splits=("test", "lite"), train_split="lite",
-                 training_objects=LITE_TRAIN_OBJECTS, max_training_env_steps=100_000),
+                 training_objects=LITE_TRAIN_OBJECTS, max_training_env_steps=100_000, mujoco="4.2.0"),
 }  # fmt: skip
 #: The track of a result that names none.
 DEFAULT_TRACK = "full"
-#: The engine the protocol's numbers come from. A result reproduces a ranked entry exactly only with the same
-#: MuJoCo version and the same prepared assets; the leaderboard says so next to every result run on another.
-PROTOCOL_MUJOCO = "4.0.1"
+#: The engine the full track's numbers come from (each track names its own, ``TRACKS[name]["mujoco"]``). A result
+#: reproduces a ranked entry exactly only with the same MuJoCo version and the same prepared assets; the
+#: leaderboard says so next to every result run on another.
+PROTOCOL_MUJOCO = TRACKS["full"]["mujoco"]
 
 
 def episode_seed(object_name: str, episode: int) -> int:
