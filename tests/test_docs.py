@@ -253,23 +253,32 @@ def test_rollout_animates(site: Path, server: str, browser, key: str) -> None:
 
 
 def test_leaderboard_rows(server: str, browser) -> None:
-    """One row per ranked method in the ranked table, one per other entry (custom subsets, superseded) in a second."""
-    from dexbench.eval.leaderboard import is_ranked
+    """Per task and track: one row per ranked method in the ranked table, then the probability-of-improvement
+    matrix (two or more ranked methods on the held-out split), then one row per other entry (custom subsets,
+    superseded) in a last table."""
+    from dexbench.eval.leaderboard import build_sections, is_ranked, table_key
     from dexbench.eval.validation import load_result
 
     entries = [load_result(p) for p in (REPO / "leaderboard" / "entries").glob("*.json")]
-    ranked = sorted({e["method"]["name"] for e in entries if is_ranked(e)})  # one row per method
-    unranked = [e["method"]["name"] for e in entries if not is_ranked(e)]
+    sections = build_sections(REPO / "leaderboard" / "entries")
     page = _open(browser, f"{server}/leaderboard.html")
     try:
-        tables = page.locator(".leaderboard-table table")
-        assert tables.count() == bool(ranked) + bool(unranked)
-        for index, methods, column in ((0, ranked, 1), (int(bool(ranked)), unranked, 0)):  # rank, then method
-            if not methods:
-                continue
-            rows = tables.nth(index).locator("tbody tr")
-            shown = [rows.nth(i).locator("td").nth(column).inner_text().strip() for i in range(rows.count())]
-            assert sorted(shown) == sorted(methods)
+        containers = page.locator(".leaderboard-table")
+        assert containers.count() == len(sections)
+        for n, (key, _, _) in enumerate(sections):
+            docs = [e for e in entries if table_key(e) == key]
+            ranked = sorted({e["method"]["name"] for e in docs if is_ranked(e)})  # one row per method
+            tested = {e["method"]["name"] for e in docs if is_ranked(e) and e["task"]["split"] == "test"}
+            unranked = [e["method"]["name"] for e in docs if not is_ranked(e)]
+            tables = containers.nth(n).locator("table")
+            count = bool(ranked) + (len(tested) >= 2) + bool(unranked)
+            assert tables.count() == count, key
+            for index, methods, column in ((0, ranked, 1), (count - 1, unranked, 0)):  # rank, then method
+                if not methods:
+                    continue
+                rows = tables.nth(index).locator("tbody tr")
+                shown = [rows.nth(i).locator("td").nth(column).inner_text().strip() for i in range(rows.count())]
+                assert sorted(shown) == sorted(methods), key
         if not entries:
             assert "no entries" in page.inner_text("article")
         else:

@@ -106,7 +106,7 @@ def test_lite_table_has_the_gap_and_the_probability_of_improvement():
     sections = {key: body for key, _, body in build_sections(ENTRIES)}
     assert ("reorient", "lite") not in sections
     body = sections[("rotate", "lite")]
-    assert "gap (train - held-out IQM)" in body and "P(row > column)" in body
+    assert "| gap |" in body and "P(row > column)" in body
     for name in ("random", "vanilla multi-task (DDPG+HER)", "geometry-aware multi-task (DDPG+HER)",
                  "geometry-aware multi-task clean (DDPG+HER)"):
         assert f"| {name} |" in body.replace("\\(", "(").replace("\\)", ")").replace("\\+", "+")

@@ -276,8 +276,8 @@ def _group_methods(docs: list[tuple[Path, dict[str, Any]]]) -> list[dict[str, An
 
 RANKED_HEADER = (
     "| rank | method | algorithm | observation | held-out IQM [95% CI] | held-out mean [95% CI] "
-    "| train IQM [95% CI] | gap (train - held-out IQM) | held-out drop rate | training env steps per run "
-    "| runs x episodes | engine, assets | entries |\n"
+    "| train IQM [95% CI] | gap | held-out drop rate | env steps per run | runs x episodes | engine, assets "
+    "| entries |\n"
     "|---:|---|---|---|---|---|---|---:|---|---:|---|---|---|\n"
 )
 #: The engine cell of a result run on the protocol's engine and assets.
@@ -406,7 +406,8 @@ def _unranked_row(path: Path, doc: dict[str, Any], notes: dict[Path, str] | None
 
 
 TABLE_NOTE = (
-    "Success = object within the env's success threshold of the goal at the last step of the episode. Each "
+    "Success = object within the env's success threshold of the goal at the last step of the episode; *gap* = "
+    "train minus held-out IQM (the generalisation gap; *train* is the track's training objects). Each "
     "entry holds R independent training runs, each evaluated on every object with the protocol's fixed "
     "episode seeds; IQM and mean over runs x objects with a 95% stratified bootstrap CI over runs within each "
     "object (rliable). *engine, assets*: `protocol` when the result was run on its track's MuJoCo "

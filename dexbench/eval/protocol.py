@@ -48,7 +48,7 @@ TRACKS: dict[str, dict[str, Any]] = {
                  train_split="train", training_objects=None, max_training_env_steps=None, mujoco="4.0.1"),
     "lite": dict(title="Lite", version=1, episodes=DEFAULT_EPISODES, max_steps=DEFAULT_MAX_STEPS,
                  env_kwargs=LITE_ENV_KWARGS, tasks=("rotate",), ranked_splits=("test", "lite"), train_split="lite",
-                 training_objects=LITE_TRAIN_OBJECTS, max_training_env_steps=100_000, mujoco="4.2.0"),
+                 training_objects=LITE_TRAIN_OBJECTS, max_training_env_steps=100_000, mujoco="4.1.0"),
 }  # fmt: skip
 #: The track of a result that names none.
 DEFAULT_TRACK = "full"

@@ -36,7 +36,7 @@ def _scores_by_object() -> dict[str, list[list[str]]]:
             runs = result.get("runs", [])
             episodes = sum(r.get("episodes", 0) for r in runs)
             rows.setdefault(result["object"], []).append([
-                f"`{method}`", entry["task"].get("family", "rotate"), entry.get("track", "full"),
+                f"`{method}`", f"{entry['task'].get('family', 'rotate')}, {entry.get('track', 'full')}",
                 f"{len(runs)} x {episodes // max(1, len(runs))}",
                 f"{s['final_success']:.2f}", f"{s['any_step_success']:.2f}", f"{s['drop_rate']:.2f}",
                 f"`leaderboard/entries/{path.name}`",
@@ -82,7 +82,7 @@ def _page(fact: dict[str, Any], scores: list[list[str]], settings: Any) -> str:
         media = still
         caption = (f"After `env.reset(seed=0)` (`collision=\"{fact['collision']}\"`); this build rendered no rollout "
                    "of this object (`DEXBENCH_DOCS_GALLERY=full` renders every object's).")  # fmt: skip
-    header = ["method", "task", "track", "runs x episodes", "final success", "any-step success", "drops", "entry"]
+    header = ["method", "task, track", "runs x episodes", "final success", "any-step success", "drops", "entry"]
     score_text = (_table(header, scores) if scores else "No leaderboard entry covers this object yet.\n")  # fmt: skip
     return (
         f"# {name}\n\n"
