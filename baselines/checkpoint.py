@@ -48,7 +48,7 @@ def export_policy(model_zip: str | Path, out_dir: str | Path) -> Path:
 
     model_zip = Path(model_zip)
     card = PolicyCard.read(model_zip.parent / CARD_FILE)
-    full = load_full(model_zip, card, _spaces(card)[0], _spaces(card)[1]).model
+    full = load_full(model_zip, card, *_spaces(card)).model
     data = b""
     for dtype in (th.float32, th.float16):
         buffer = io.BytesIO()

@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from baselines.configs import BUDGETS, CLEAN_CHANGES, LITE_ENCODER
+from baselines.configs import BUDGETS, CLEAN_CHANGES, LITE_ENCODER, encoder_overrides
 from dexbench_assets import COLLISION_MODES as COLLISIONS
 
 VARIANT_HELP = {"oracle": "single-object DDPG+HER oracle", "multitask": "vanilla multi-task DDPG+HER",
@@ -262,7 +262,7 @@ def run_encoder(args: argparse.Namespace) -> int:
     torch.set_num_threads(args.threads)
     flags = (("epochs", args.epochs), ("samples_per_epoch", args.samples_per_epoch), ("seed", args.seed),
              ("num_points", args.num_points))  # fmt: skip
-    overrides = {**(LITE_ENCODER if lite else {}), **{k: v for k, v in flags if v is not None}}
+    overrides = {**encoder_overrides(args.budget), **{k: v for k, v in flags if v is not None}}
     config = dataclasses.replace(EncoderConfig(), **overrides)
     heldout = () if args.objects else objects_of("test")
     collision = args.collision or ("convex_hull" if lite else "coacd")

@@ -179,6 +179,11 @@ _LITE = TrainConfig(
 LITE_ENCODER = {"samples_per_epoch": 4000, "epochs": 30, "num_points": 16}
 
 
+def encoder_overrides(budget: str) -> dict[str, Any]:
+    """The ``EncoderConfig`` fields a budget's pre-training changes (the Lite track's; none for the others)."""
+    return dict(LITE_ENCODER) if budget == "lite" else {}
+
+
 BUDGETS: dict[str, Budget] = {
     "smoke": Budget(
         "smoke",

@@ -75,23 +75,27 @@ def encoder_dir(out: Path, job: Job) -> Path:
     return Path(out) / "encoders" / f"{job.method.label}-s{job.seed}"
 
 
+def encoder_config(spec: SweepSpec, job: Job) -> Any:
+    """The job's ``EncoderConfig``: the budget's pre-training, the job's seed and its clouds' points."""
+    from baselines.configs import encoder_overrides
+    from baselines.pointnet import EncoderConfig
+
+    return EncoderConfig(**{**encoder_overrides(spec.budget), "seed": job.seed,
+                            "num_points": spec.config(job).num_points})  # fmt: skip
+
+
 def pretrain_encoder(spec: SweepSpec, job: Job, out: Path, log: Callable[[str], None] = print) -> Path:
     """The job's encoder, pre-trained on its objects by the budget's rules (reused when already there)."""
-    import dataclasses
-
-    from baselines.configs import LITE_ENCODER
     from baselines.cycle import resolve_device
-    from baselines.pointnet import EncoderConfig, pretrain
+    from baselines.pointnet import pretrain
 
     folder = encoder_dir(out, job)
     if (folder / "encoder.pt").is_file():
         return folder / "encoder.pt"
-    lite = spec.budget == "lite"
-    config = dataclasses.replace(EncoderConfig(), seed=job.seed, **(LITE_ENCODER if lite else {}))
-    config = dataclasses.replace(config, num_points=spec.config(job).num_points)
+    train_config = spec.config(job)
     tmp = folder.with_name(folder.name + ".partial")
-    path, _ = pretrain(job.objects, (), tmp, config, collision=spec.config(job).collision, log=log,
-                       device=resolve_device(spec.config(job).device))  # fmt: skip
+    path, _ = pretrain(job.objects, (), tmp, encoder_config(spec, job), collision=train_config.collision, log=log,
+                       device=resolve_device(train_config.device))  # fmt: skip
     os.replace(tmp, folder)  # a killed pre-training leaves only the .partial folder, redone from scratch
     return folder / path.name
 
@@ -243,9 +247,6 @@ def rate_key(variant: str, config: Any) -> str:
 
 def estimate(spec: SweepSpec, rates: dict[str, Any] | None = None) -> dict[str, Any]:
     """The compute the grid needs: per job, env steps and core-hours at the measured rates."""
-    from baselines.configs import LITE_ENCODER
-    from baselines.pointnet import EncoderConfig
-
     rates = rates or load_rates()
     rows, total, unknown = [], 0.0, []
     for job in spec.jobs():
@@ -254,9 +255,8 @@ def estimate(spec: SweepSpec, rates: dict[str, Any] | None = None) -> dict[str, 
         per_step = rates["core_s_per_env_step"].get(key)
         seconds = None if per_step is None else per_step * config.total_env_steps
         if job.method.encoder == "pretrain" and seconds is not None:
-            enc = LITE_ENCODER if spec.budget == "lite" else {}
-            samples = enc.get("epochs", EncoderConfig.epochs) * enc.get("samples_per_epoch",
-                                                                        EncoderConfig.samples_per_epoch)  # fmt: skip
+            encoder = encoder_config(spec, job)
+            samples = encoder.epochs * encoder.samples_per_epoch
             per_sample = rates["encoder_core_s_per_sample"].get(str(config.num_points))
             seconds = None if per_sample is None else seconds + per_sample * samples
         if seconds is None:

@@ -26,6 +26,8 @@ import platform
 from pathlib import Path
 from statistics import median
 
+from baselines.configs import LITE_ENCODER
+
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "baselines" / "results"
 
@@ -55,7 +57,9 @@ def rates() -> dict[str, object]:
     encoders = {}
     lite_encoders = sorted(lite.glob("encoder-s*.json"))
     if lite_encoders:
-        encoders["16"] = median(json.loads(p.read_text())["train_seconds"] / (30 * 4000) for p in lite_encoders)
+        samples = LITE_ENCODER["epochs"] * LITE_ENCODER["samples_per_epoch"]
+        encoders[str(LITE_ENCODER["num_points"])] = median(json.loads(p.read_text())["train_seconds"] / samples
+                                                           for p in lite_encoders)  # fmt: skip
     reduced = json.loads((RESULTS / "reduced" / "encoder_metrics.json").read_text())
     encoders["128"] = reduced["train_seconds"] / (30 * 8500)
     return {"machine": f"{platform.machine()}, 2 CPU cores (shared)", "command": "python -m benchmarks.sweep_rates",

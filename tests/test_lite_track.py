@@ -158,3 +158,13 @@ def test_score_dict_of_the_lite_entries(tmp_path, capsys):
     mixed = [files[0], str(ENTRIES / "random--test.json")]
     assert main(["leaderboard", "scores", *mixed]) == 2
     assert "one track's" in capsys.readouterr().err
+
+
+@pytest.mark.needs_meshes
+def test_the_python_api_takes_a_checkpoint_folder():
+    from dexbench.eval import EvalSettings, evaluate
+
+    kwargs = dict(LITE_ENV_KWARGS)
+    settings = EvalSettings(episodes=1, max_steps=3, collision=kwargs.pop("collision"), env_kwargs=kwargs)
+    (entry,) = evaluate(str(CHECKPOINTS / "multitask-lite-s0"), ["can"], settings)
+    assert entry["object"] == "can" and entry["runs"][0]["episodes"] == 1

@@ -109,15 +109,14 @@ def _track_settings(track: str) -> EvalSettings:
 
 
 def _settings(args: argparse.Namespace, card: PolicyCard | None) -> EvalSettings:
-    track = getattr(args, "track", DEFAULT_TRACK)
-    if not track_offers(track, _task(args, card)):
+    track, task = getattr(args, "track", DEFAULT_TRACK), _task(args, card)
+    if not track_offers(track, task):
         offered = ", ".join(TRACKS[track]["tasks"])
-        raise ValueError(f"--track {track} ranks the {offered} task only; evaluate task {_task(args, card)!r} on "
-                         "another track")  # fmt: skip
+        raise ValueError(f"--track {track} ranks the {offered} task only; evaluate task {task!r} on another track")
     base = _track_settings(track)
     settings = EvalSettings.from_card(card, episodes=base.episodes, max_steps=base.max_steps) if card else base
     flags = (("collision", args.collision), ("episodes", args.episodes), ("max_steps", args.max_steps))
-    overrides: dict[str, Any] = {"task": _task(args, card), **{k: v for k, v in flags if v is not None}}
+    overrides: dict[str, Any] = {"task": task, **{k: v for k, v in flags if v is not None}}
     observation = args.observation or settings.observation
     cloud = settings.point_cloud if observation == "point_cloud" else None
     if observation == "point_cloud" and (cloud is None or args.num_points):

@@ -19,7 +19,7 @@ import numpy as np
 
 from dexbench.checks import is_int
 from dexbench.eval.card import COLLISION_MODES, OBSERVATIONS, ObservationType, PolicyCard, check_point_cloud_settings
-from dexbench.eval.policy import Policy, PolicyError, check_policy, load_policy_factory
+from dexbench.eval.policy import Policy, PolicyError, check_policy, load_policy_factory, resolve_policy_spec
 from dexbench.eval.progress import Progress, fingerprint
 from dexbench.eval.protocol import (
     DEFAULT_ENV_KWARGS,
@@ -402,6 +402,7 @@ def evaluate(
     the main thread and only interrupts Python code).
     """
     runs = [policies] if isinstance(policies, str) or not isinstance(policies, Sequence) else list(policies)
+    runs = [resolve_policy_spec(p) if isinstance(p, str) else p for p in runs]  # a checkpoint folder: its model
     objects = [objects] if isinstance(objects, str) else list(objects)
     _check_request(runs, objects, jobs, step_timeout)
     isolate = jobs > 1 if isolate is None else bool(isolate)

@@ -98,10 +98,14 @@ def stratified_bootstrap_ci(
             parts.append(batched(scores[rows, cols]))
         else:
             parts.append(np.array([metric(scores[r, cols]) for r in rows]))
-    stats = np.concatenate(parts)
+    return _percentile_interval(metric(scores), np.concatenate(parts), level)
+
+
+def _percentile_interval(estimate: float, replicates: np.ndarray, level: float) -> Interval:
+    """``estimate`` with the percentile interval of its bootstrap ``replicates`` at ``level``."""
     alpha = (1.0 - level) / 2.0
-    low, high = np.percentile(stats, [100 * alpha, 100 * (1 - alpha)])
-    return Interval(metric(scores), float(low), float(high))
+    low, high = np.percentile(replicates, [100 * alpha, 100 * (1 - alpha)])
+    return Interval(float(estimate), float(low), float(high))
 
 
 def _improvement(x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -134,7 +138,4 @@ def probability_of_improvement(
     cols = np.arange(x.shape[1])
     rows_x = rng.integers(0, x.shape[0], size=(reps, x.shape[0], x.shape[1]))
     rows_y = rng.integers(0, y.shape[0], size=(reps, y.shape[0], y.shape[1]))
-    stats = _improvement(x[rows_x, cols], y[rows_y, cols])
-    alpha = (1.0 - level) / 2.0
-    low, high = np.percentile(stats, [100 * alpha, 100 * (1 - alpha)])
-    return Interval(float(_improvement(x, y)), float(low), float(high))
+    return _percentile_interval(_improvement(x, y), _improvement(x[rows_x, cols], y[rows_y, cols]), level)
