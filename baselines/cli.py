@@ -221,8 +221,6 @@ def run_sweep_command(args: argparse.Namespace) -> int:
         out = Path(args.out or f"sweeps/{spec.name}")
         if out.exists() and not out.is_dir():
             raise ValueError(f"--out {out} is a file; choose a folder")
-        if args.executor == "slurm" and not args.dry_run and importlib.util.find_spec("submitit") is None:
-            raise ValueError("--executor slurm needs submitit (pip install submitit)")
     except (SweepSpecError, ValueError) as err:
         return _fail(err)
     if args.dry_run:

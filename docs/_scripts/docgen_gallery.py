@@ -139,6 +139,8 @@ def _render_object(name: str, settings: GallerySettings, rollout: bool, timing: 
 
 #: The trained policy of the object pages' second rollout: a Lite reference checkpoint (on the Lite settings).
 TRAINED_CHECKPOINT = REPO / "leaderboard" / "checkpoints" / "lite" / "multitask-lite-s0"
+#: The loaded checkpoint, once per build (every object's env has the same spaces).
+_TRAINED_POLICY: list[Any] = []
 
 
 def _trained_rollout(name: str, settings: GallerySettings) -> dict[str, Any] | None:
@@ -153,10 +155,12 @@ def _trained_rollout(name: str, settings: GallerySettings) -> dict[str, Any] | N
 
     if not (TRAINED_CHECKPOINT / "model.zip").is_file():
         return None
-    card = PolicyCard.read(TRAINED_CHECKPOINT / "dexbench_policy.json")
     env = gym.make(dexbench.env_id(name), **LITE_ENV_KWARGS)
-    policy = policy_loader(card.loader)(TRAINED_CHECKPOINT / "model.zip", card, env.observation_space,
-                                        env.action_space)  # fmt: skip
+    if not _TRAINED_POLICY:
+        card = PolicyCard.read(TRAINED_CHECKPOINT / "dexbench_policy.json")
+        _TRAINED_POLICY.append(policy_loader(card.loader)(TRAINED_CHECKPOINT / "model.zip", card,
+                                                          env.observation_space, env.action_space))  # fmt: skip
+    policy = _TRAINED_POLICY[0]
     camera = Camera(env.unwrapped.model, env.unwrapped.data, settings.rollout_size)
     frames, info = rollout_frames(env, camera, policy.act, seed=ROLLOUT_SEED)
     camera.close()
