@@ -107,7 +107,7 @@ def load(path: Path, card: Any, observation_space: spaces.Space, action_space: s
     import torch as th
     from stable_baselines3.td3.policies import MultiInputPolicy
 
-    from baselines.clouds import make_settings
+    from baselines.clouds import run_settings
     from baselines.configs import TrainConfig
     from baselines.sb3_ext import RunningNormalizer
     from baselines.train import _policy
@@ -121,7 +121,7 @@ def load(path: Path, card: Any, observation_space: spaces.Space, action_space: s
     config = TrainConfig.from_dict(card.hyperparameters["config"])
     variant = card.training["variant"]
     finetune = bool(card.hyperparameters.get("finetune", False))
-    policy_class, kwargs = _policy(variant, config, make_settings(config.num_points), finetune)
+    policy_class, kwargs = _policy(variant, config, run_settings(config), finetune)
     policy_class = MultiInputPolicy if policy_class == "MultiInputPolicy" else policy_class
     policy = policy_class(observation_space, action_space, lambda _: 0.0, **kwargs)
     policy.actor.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in data["actor"].items()})

@@ -107,12 +107,19 @@ def register(subparsers: Any) -> None:
                     "spec's eval_jobs)")  # fmt: skip
     sw.add_argument("--dry-run", action="store_true", help="print the jobs and the compute they need; run nothing")
     sw.set_defaults(func=run_sweep_command)
+    _add_encoder_parser(sub)
+
+
+def _add_encoder_parser(sub: Any) -> None:
+    """The ``train encoder`` subcommand."""
     enc = sub.add_parser("encoder", help="pre-train the PointNet encoder on the training objects")
     enc.add_argument("--out", default="runs/encoder")
-    enc.add_argument("--budget", choices=("paper", "lite"), default="paper",
-                     help="pre-training settings: the original's (paper) or the Lite track's (its 10 objects, "
+    enc.add_argument("--budget", choices=sorted(BUDGETS), default="paper",
+                     help="the training budget the encoder is for: its clouds (the original's on paper, surface "
+                     "points on the others); lite also takes the Lite track's pre-training (its 10 objects, "
                      f"{LITE_ENCODER['samples_per_epoch']:,} samples per epoch, {LITE_ENCODER['num_points']}-point "
-                     "clouds, convex-hull collision)")  # fmt: skip
+                     "clouds)")  # fmt: skip
+    enc.add_argument("--clean", action="store_true", help="for a `--clean` run: surface clouds")
     enc.add_argument("--objects", nargs="+", help="objects to train on (default: the budget's: the 85 training "
                      "objects, or the Lite track's 10)")  # fmt: skip
     enc.add_argument("--epochs", type=_int_at_least(1, "--epochs"))
@@ -120,7 +127,13 @@ def register(subparsers: Any) -> None:
     enc.add_argument("--seed", type=_int_at_least(0, "--seed"), help="pre-training seed (default: 0)")
     enc.add_argument("--num-points", type=_int_at_least(1, "--num-points"), help="points per cloud (default: "
                      "the budget's: 128, or 16 on lite)")  # fmt: skip
-    enc.add_argument("--collision", choices=COLLISIONS, help="default: the budget's (coacd, or convex_hull on lite)")
+    enc.add_argument("--collision", choices=COLLISIONS, help="cache entry the point sets are read from (default "
+                     "convex_hull, which needs no CoACD; the clouds are of the visual mesh in every mode)")  # fmt: skip
+    enc.add_argument("--worker-streams", type=_int_at_least(0, "--worker-streams"), help="replay the original's "
+                     "DataLoader workers: each epoch restarts this many identical draw streams (the original: 4; "
+                     "default 0, one stream)")  # fmt: skip
+    enc.add_argument("--clouds", choices=("surface", "original"), help="clouds to pre-train on (default: the "
+                     "budget's; with --clean, surface)")  # fmt: skip
     enc.add_argument("--threads", type=_int_at_least(1, "--threads"), default=2)
     enc.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto")
     enc.set_defaults(func=run_encoder)
@@ -259,11 +272,13 @@ def run_encoder(args: argparse.Namespace) -> int:
         return _fail(err)
     torch.set_num_threads(args.threads)
     flags = (("epochs", args.epochs), ("samples_per_epoch", args.samples_per_epoch), ("seed", args.seed),
-             ("num_points", args.num_points))  # fmt: skip
-    overrides = {**encoder_overrides(args.budget), **{k: v for k, v in flags if v is not None}}
+             ("num_points", args.num_points), ("worker_streams", args.worker_streams),
+             ("clouds", args.clouds))  # fmt: skip
+    clouds = "surface" if args.clean else BUDGETS[args.budget].configs["geometry"].clouds
+    overrides = {"clouds": clouds, **encoder_overrides(args.budget), **{k: v for k, v in flags if v is not None}}
     config = dataclasses.replace(EncoderConfig(), **overrides)
     heldout = () if args.objects else objects_of("test")
-    collision = args.collision or ("convex_hull" if lite else "coacd")
+    collision = args.collision or "convex_hull"  # selects the cache entry only: point sets use the visual mesh
     path, metrics = pretrain(train_objects, heldout, out, config, collision=collision, device=device)
     summary = {k: v for k, v in metrics.items() if k != "history"}
     print(f"saved {path}\n{json.dumps(summary, indent=1)}")

@@ -13,16 +13,33 @@ the goal cloud stays consistent with a relabelled goal.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import torch as th
 
 from dexbench.wrappers.point_cloud import PointCloudSettings
 
+#: Cloud kinds of a training run (``TrainConfig.clouds``): ``surface`` (the wrapper's defaults: area-weighted
+#: surface points with face normals, one normalisation per object) or ``original`` (the original code's,
+#: ``wrappers.py:38-55``: MuJoCo's mesh vertices drawn uniformly, the original engine's vertex normals, each
+#: cloud normalised on its own).
+CLOUD_KINDS: tuple[str, ...] = ("surface", "original")
 
-def make_settings(num_points: int) -> PointCloudSettings:
-    """The training clouds: ``num_points`` surface points with normals, normalised (the wrapper's defaults)."""
-    return PointCloudSettings(num_points=num_points)
+
+def make_settings(num_points: int, kind: str = "surface") -> PointCloudSettings:
+    """The training clouds of ``kind`` (:data:`CLOUD_KINDS`) with ``num_points`` points and normals."""
+    if kind == "surface":
+        return PointCloudSettings(num_points=num_points)
+    if kind == "original":
+        return PointCloudSettings(num_points=num_points, sampling="vertices", vertex_normals="original",
+                                  normalization="cloud")  # fmt: skip
+    raise ValueError(f"clouds must be one of {CLOUD_KINDS}, got {kind!r}")
+
+
+def run_settings(config: Any) -> PointCloudSettings:
+    """The cloud settings of a run's ``TrainConfig`` (its ``num_points`` and ``clouds``)."""
+    return make_settings(config.num_points, config.clouds)
 
 
 class CloudPoser:
@@ -41,6 +58,7 @@ class CloudPoser:
         self.table = th.as_tensor(table, device=device)
         self.lengths = th.as_tensor([len(p.points) for p in point_sets], device=device)
         self.num_points, self.width, self.device = int(settings.num_points), width, device
+        self.per_cloud = settings.per_cloud
         self.generator = th.Generator(device=device)
         self.generator.manual_seed(0)
 
@@ -49,7 +67,12 @@ class CloudPoser:
         rows = th.as_tensor(obj, device=self.device)
         u = th.rand((len(obj), self.num_points), generator=self.generator, device=self.device)
         idx = (u * self.lengths[rows, None]).long()
-        return self.table[rows[:, None], idx]
+        body = self.table[rows[:, None], idx]
+        if self.per_cloud:  # each cloud by its own centroid and largest radius (normals untouched)
+            xyz = body[..., :3] - body[..., :3].mean(dim=1, keepdim=True)
+            radius = xyz.norm(dim=-1).amax(dim=1).clamp_min(1e-12)[:, None, None]
+            body = th.cat([xyz / radius, body[..., 3:]], dim=-1)
+        return body
 
     def pose(self, body: th.Tensor, quats: np.ndarray) -> th.Tensor:
         """``body`` clouds rotated by ``quats`` (B, 4): the wrapper's ``rotate_batch`` on the device."""

@@ -44,6 +44,10 @@ class TrainConfig:
             trained; the actor maximises their mean); 1 is the clean variant.
         encoder_bn_train: the frozen PointNet's batch norm in train mode during updates (the original's quirk).
         num_points: points per cloud (geometry variant).
+        clouds: the clouds' kind (``baselines.clouds.CLOUD_KINDS``): ``surface`` (dexbench's: area-weighted
+            surface points, one normalisation per object) or ``original`` (the original code's: mesh vertices
+            with the original engine's normals, each cloud normalised on its own, independent draws for a
+            transition's two states); recorded in the policy card, so evaluation draws the same clouds.
         collision: collision geometry of the training envs (recorded in the policy card, so evaluation uses it).
         original_replay: store each episode in ``T + 1`` buffer slots, as the original's buffer does
             (``ddpg_agent.py:136-138``, ``replay_buffer.py:45-52``; see :mod:`baselines.episodes`); off stores each
@@ -74,6 +78,7 @@ class TrainConfig:
     critic_outputs: int = 20
     encoder_bn_train: bool = True
     num_points: int = 128
+    clouds: str = "surface"
     collision: str = "coacd"
     original_replay: bool = False
     device: str = "auto"
@@ -132,6 +137,8 @@ class TrainConfig:
                              f"({self.num_envs})")  # fmt: skip
         if not self.replay_ratio > 0:
             raise ValueError(f"replay_ratio must be > 0, got {self.replay_ratio}")
+        if self.clouds not in ("surface", "original"):
+            raise ValueError(f"clouds must be 'surface' or 'original', got {self.clouds!r}")
         if self.device not in DEVICES:
             raise ValueError(f"device must be one of {DEVICES}, got {self.device!r}")
 
@@ -152,11 +159,13 @@ class Budget:
 #: Its geometry: each object is one ``type="mesh"`` geom of the whole mesh (``manipulate_<object>.xml``), which
 #: MuJoCo collides by its convex hull; its buffer stores each episode ``T + 1`` times.
 _PAPER = TrainConfig(total_env_steps=40_000_000, checkpoint_every=1_000_000, collision="convex_hull",
-                     original_replay=True)  # fmt: skip
+                     original_replay=True, clouds="original")  # fmt: skip
 
 #: What ``--clean`` changes: the original's quirks off (one-output critic, eval-mode PointNet batch norm, each
-#: episode stored once); on the ``paper`` budget it also trains on CoACD (unless ``--collision`` is given).
-CLEAN_CHANGES: dict[str, Any] = {"critic_outputs": 1, "encoder_bn_train": False, "original_replay": False}
+#: episode stored once, surface clouds); on the ``paper`` budget it also trains on CoACD (unless
+#: ``--collision`` is given).
+CLEAN_CHANGES: dict[str, Any] = {"critic_outputs": 1, "encoder_bn_train": False, "original_replay": False,
+                                 "clouds": "surface"}  # fmt: skip
 #: CPU-sized cycle: 2 whole episodes per cycle (200 env steps) and the paper's replay ratio, networks 3 x 256.
 _SHORT = TrainConfig(
     total_env_steps=200_000, rollouts_per_cycle=2, num_envs=1, hidden=(256, 256, 256), buffer_per_object=200_000,
@@ -176,7 +185,10 @@ _LITE = TrainConfig(
     collision="convex_hull", num_points=64, checkpoint_every=25_000,
 )  # fmt: skip
 #: The Lite geometry-aware reference's encoder pre-training (``dexbench train encoder --budget lite``).
-LITE_ENCODER = {"samples_per_epoch": 4000, "epochs": 30, "num_points": 16}
+#: Its references were pre-trained with surface clouds, uniform class draws and the scheduler stepped after
+#: each epoch (the settings before the original's order became the default), kept so they reproduce.
+LITE_ENCODER = {"samples_per_epoch": 4000, "epochs": 30, "num_points": 16, "clouds": "surface",
+                "balanced_classes": False, "scheduler_before_epoch": False}  # fmt: skip
 
 
 def encoder_overrides(budget: str) -> dict[str, Any]:

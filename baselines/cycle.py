@@ -182,7 +182,11 @@ class CycleTrainer:
         if self.poser is not None:
             body = self.poser.draw(s["obj"])
             obs["point_cloud"], obs["goal_point_cloud"] = self.poser.pose(body, s["ag"]), self.poser.pose(body, s["g"])
-            nxt["point_cloud"], nxt["goal_point_cloud"] = self.poser.pose(body, s["ag_next"]), obs["goal_point_cloud"]
+            goal = obs["goal_point_cloud"]
+            if self.config.clouds == "original":  # s and s' are two stored observations: two independent draws
+                body = self.poser.draw(s["obj"])
+                goal = self.poser.pose(body, s["g"])
+            nxt["point_cloud"], nxt["goal_point_cloud"] = self.poser.pose(body, s["ag_next"]), goal
         norm = self.model.normalizer.normalize
         actions = th.as_tensor(s["actions"], device=self.device)
         return norm(obs), norm(nxt), actions, th.as_tensor(s["r"], device=self.device), s["obj"]

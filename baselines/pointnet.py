@@ -19,6 +19,7 @@ import io
 import math
 import pickle
 import time
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,6 +30,7 @@ import torch as th
 from scipy.spatial.transform import Rotation
 from torch import nn
 
+from dexbench.geometry import normalize_clouds
 from dexbench_assets.fsio import atomic_write_bytes, atomic_write_json
 
 CHECKPOINT_FORMAT = "dexbench-pointnet/1"
@@ -95,9 +97,22 @@ def geodesic_error(r_hat: np.ndarray, r: np.ndarray) -> np.ndarray:
 class EncoderConfig:
     """Pre-training settings (defaults: the original's ``arguments_pointnet.py`` / ``train_pointnet.py``).
 
-    An epoch is ``samples_per_epoch`` samples, classes drawn uniformly (``train_pointnet.py:48, 90``); the
-    learning rate halves every ``lr_step_epochs`` epochs (``StepLR(5, 0.5)``, ``train_pointnet.py:167``); the
-    jitter is added to training samples only (``data_aug``, ``train_pointnet.py:131-136``).
+    An epoch is ``samples_per_epoch`` samples. ``balanced_classes``: sample ``i`` of a shuffled epoch is of class
+    ``i % n_classes``, so every class appears equally often (the original's ``target = index % num_classes``,
+    ``train_pointnet.py:90``, under ``shuffle=True``); off, classes are drawn uniformly. The learning rate halves
+    every ``lr_step_epochs`` epochs (``StepLR(5, 0.5)``, ``train_pointnet.py:167``); ``scheduler_before_epoch``
+    steps it before each epoch, as ``train_pointnet.py:171-172`` does, so the first halving comes at epoch index 4
+    (off: after each epoch, PyTorch's documented order, first halving at index 5). The jitter is added to
+    training samples only (``data_aug``, ``train_pointnet.py:131-136``). ``clouds``: ``surface`` or
+    ``original`` (``baselines.clouds.CLOUD_KINDS``: the original draws mesh vertices, its engine's normals and
+    normalises each cloud on its own, ``train_pointnet.py:59-79``).
+
+    ``worker_streams``: 0 draws every sample's points, rotations and jitter from one stream over the whole run.
+    ``W > 0`` replays the original's ``W`` DataLoader workers on torch 1.7.1: each worker process starts every
+    epoch from the same copy of the dataset's ``RandomState`` and of NumPy's global state (which
+    ``R.random()`` reads), so batch ``b`` is drawn by worker ``b % W`` from a stream that restarts each epoch and
+    is the same in every worker. With the original's 4 workers and 100,000 samples per epoch that is about 25,000
+    distinct rotation pairs over a 3M-sample run (the original: ``workers=4``, ``arguments_pointnet.py``).
     """
 
     alpha: float = 0.459
@@ -111,32 +126,42 @@ class EncoderConfig:
     jitter: float = 0.00384
     seed: int = 0
     eval_samples_per_object: int = 20
+    clouds: str = "original"
+    balanced_classes: bool = True
+    scheduler_before_epoch: bool = True
+    worker_streams: int = 0
 
 
 class CloudSampler:
     """Random (current, goal) cloud pairs of known objects in uniformly random SO(3) orientations."""
 
     def __init__(self, point_sets: Sequence[Any], num_points: int, jitter: float, rng: np.random.Generator,
-                 normals: bool = True) -> None:  # fmt: skip
+                 normals: bool = True, per_cloud: bool = False) -> None:  # fmt: skip
         self.point_sets, self.num_points, self.jitter = point_sets, num_points, jitter
-        self.rng, self.normals = rng, normals
+        self.rng, self.normals, self.per_cloud = rng, normals, per_cloud
 
-    def batch(self, labels: np.ndarray) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
-        """Clouds (B, N, C) x 2 and relative rotations (B, 3, 3) for class ``labels`` (jitter on points only)."""
+    def batch(self, labels: np.ndarray, rng: np.random.Generator | None = None) -> tuple[th.Tensor, ...]:
+        """Clouds (B, N, C) x 2 and relative rotations (B, 3, 3) for class ``labels`` (jitter on points only).
+
+        ``rng``: the stream to draw from (default: the sampler's own).
+        """
+        rng = self.rng if rng is None else rng
         b, n = len(labels), self.num_points
         pts = np.empty((b, n, 3))
         nrm = np.empty((b, n, 3))
         for i, label in enumerate(labels):
             pset = self.point_sets[label]
-            idx = self.rng.integers(0, len(pset.points), n)
+            idx = rng.integers(0, len(pset.points), n)
             pts[i], nrm[i] = pset.points[idx], pset.normals[idx]
-        r1 = Rotation.random(b, random_state=self.rng).as_matrix()
-        r2 = Rotation.random(b, random_state=self.rng).as_matrix()
+        if self.per_cloud:
+            pts = normalize_clouds(pts)
+        r1 = Rotation.random(b, random_state=rng).as_matrix()
+        r2 = Rotation.random(b, random_state=rng).as_matrix()
 
         def pose(rot: np.ndarray) -> np.ndarray:
             p = np.einsum("bij,bnj->bni", rot, pts)
             if self.jitter > 0:
-                p = p + self.rng.normal(0.0, self.jitter, pts.shape)
+                p = p + rng.normal(0.0, self.jitter, pts.shape)
             return np.concatenate([p, np.einsum("bij,bnj->bni", rot, nrm)], axis=-1) if self.normals else p
 
         rel = np.einsum("bij,bkj->bik", r2, r1)  # R2 R1^T maps the current cloud onto the goal cloud
@@ -146,18 +171,17 @@ class CloudSampler:
 
 def object_point_sets(names: Sequence[str], settings: Any, collision: str = "coacd") -> list[Any]:
     """The wrapper's point sets of ``names`` under the cloud ``settings``."""
-    from dexbench.scene_cache import object_model
-    from dexbench.wrappers.point_cloud import build_point_set
+    from dexbench.geometry import point_set
 
-    return [build_point_set(object_model(name, collision), settings.sampling, settings.normalize) for name in names]
+    return [point_set(name, settings, collision) for name in names]
 
 
 def evaluate_encoder(
     encoder: PointNetEncoder, heads: PretrainHeads, point_sets: Sequence[Any], config: EncoderConfig, seed: int,
-    with_classes: bool = True, device: th.device = CPU,
+    with_classes: bool = True, device: th.device = CPU, per_cloud: bool = False,
 ) -> dict[str, float]:  # fmt: skip
     """Accuracy (if the point sets are the classes) and mean geodesic rotation error; fresh rotations, no jitter."""
-    sampler = CloudSampler(point_sets, config.num_points, 0.0, np.random.default_rng(seed))
+    sampler = CloudSampler(point_sets, config.num_points, 0.0, np.random.default_rng(seed), per_cloud=per_cloud)
     labels = np.repeat(np.arange(len(point_sets)), config.eval_samples_per_object)
     encoder.eval()
     heads.eval()
@@ -176,20 +200,40 @@ def evaluate_encoder(
     return out
 
 
+def epoch_labels(n_classes: int, config: EncoderConfig, rng: np.random.Generator) -> np.ndarray:
+    """One epoch's class labels: a shuffled ``i % n_classes`` (``balanced_classes``) or uniform draws."""
+    if config.balanced_classes:
+        return rng.permutation(config.samples_per_epoch) % n_classes
+    return rng.integers(0, n_classes, config.samples_per_epoch)
+
+
+def epoch_streams(config: EncoderConfig, epoch_seed: int) -> list[np.random.Generator] | None:
+    """The ``worker_streams`` draw streams of one epoch (``None``: the sampler's own stream).
+
+    Every worker starts from the same state, and the state is the same every epoch (``epoch_seed`` is the
+    run's, not the epoch's): the original's forked DataLoader workers, which never reseed NumPy.
+    """
+    if config.worker_streams <= 0:
+        return None
+    return [np.random.default_rng(epoch_seed) for _ in range(config.worker_streams)]
+
+
 def _train_epoch(
     encoder: PointNetEncoder, heads: PretrainHeads, optim: Any, sampler: CloudSampler, n_classes: int,
     config: EncoderConfig, rng: np.random.Generator, device: th.device,
 ) -> float:  # fmt: skip
-    """One epoch of ``samples_per_epoch`` samples, classes uniform; the mean loss."""
+    """One epoch of ``samples_per_epoch`` samples; the mean loss."""
     encoder.train()
     heads.train()
-    labels = rng.integers(0, n_classes, config.samples_per_epoch)
+    labels = epoch_labels(n_classes, config, rng)
+    streams = epoch_streams(config, config.seed + 10_000)
     losses = []
-    for b in range(0, config.samples_per_epoch, config.batch_size):
+    for k, b in enumerate(range(0, config.samples_per_epoch, config.batch_size)):
         lab = labels[b : b + config.batch_size]
         if len(lab) < 2:  # batch norm needs two samples
             continue
-        cur, goal, rel = (x.to(device) for x in sampler.batch(lab))
+        stream = None if streams is None else streams[k % len(streams)]
+        cur, goal, rel = (x.to(device) for x in sampler.batch(lab, stream))
         logp, r_hat = heads(encoder(cur, goal))
         nll = nn.functional.nll_loss(logp, th.as_tensor(lab, device=device))
         loss = config.alpha * nll + (1 - config.alpha) * rotation_loss(r_hat, rel).mean()
@@ -213,7 +257,7 @@ def pretrain(
     """Pre-train the encoder on ``train_objects``; write ``encoder.pt`` and ``metrics.json`` into ``out_dir``."""
     from baselines.clouds import make_settings
 
-    settings = settings or make_settings(config.num_points)
+    settings = settings or make_settings(config.num_points, config.clouds)
     th.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
     out_dir = Path(out_dir)
@@ -223,20 +267,27 @@ def pretrain(
     heads = PretrainHeads(len(train_objects)).to(device)
     optim = th.optim.Adam([*encoder.parameters(), *heads.parameters()], lr=config.lr)
     scheduler = th.optim.lr_scheduler.StepLR(optim, step_size=config.lr_step_epochs, gamma=config.lr_gamma)
-    sampler = CloudSampler(point_sets, config.num_points, config.jitter, rng, normals=settings.normals)
+    sampler = CloudSampler(point_sets, config.num_points, config.jitter, rng, normals=settings.normals,
+                           per_cloud=settings.per_cloud)  # fmt: skip
     start = time.perf_counter()
     history = []
     for epoch in range(config.epochs):
+        if config.scheduler_before_epoch:  # the original's order; PyTorch warns of it, so quietly
+            with warnings.catch_warnings():
+                warnings.filterwarnings("ignore", message=r"Detected call of `lr_scheduler.step\(\)`")
+                scheduler.step()
         loss = _train_epoch(encoder, heads, optim, sampler, len(train_objects), config, rng, device)
         history.append({"epoch": epoch + 1, "loss": loss, "lr": scheduler.get_last_lr()[0],
                         "seconds": time.perf_counter() - start})  # fmt: skip
-        scheduler.step()
+        if not config.scheduler_before_epoch:
+            scheduler.step()
         log(f"epoch {epoch + 1}/{config.epochs}: loss {loss:.4f} ({history[-1]['seconds']:.0f} s)")
     heldout = object_point_sets(heldout_objects, settings, collision) if heldout_objects else []
     metrics = {
-        "train_objects": evaluate_encoder(encoder, heads, point_sets, config, config.seed + 1, device=device),
+        "train_objects": evaluate_encoder(encoder, heads, point_sets, config, config.seed + 1, device=device,
+                                          per_cloud=settings.per_cloud),
         "heldout_objects": evaluate_encoder(encoder, heads, heldout, config, config.seed + 2, with_classes=False,
-                                            device=device) if heldout else {},
+                                            device=device, per_cloud=settings.per_cloud) if heldout else {},
         "train_seconds": time.perf_counter() - start,
         "history": history,
     }  # fmt: skip

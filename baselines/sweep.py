@@ -76,12 +76,13 @@ def encoder_dir(out: Path, job: Job) -> Path:
 
 
 def encoder_config(spec: SweepSpec, job: Job) -> Any:
-    """The job's ``EncoderConfig``: the budget's pre-training, the job's seed and its clouds' points."""
+    """The job's ``EncoderConfig``: the budget's pre-training, the job's seed and its clouds (kind and points)."""
     from baselines.configs import encoder_overrides
     from baselines.pointnet import EncoderConfig
 
-    return EncoderConfig(**{**encoder_overrides(spec.budget), "seed": job.seed,
-                            "num_points": spec.config(job).num_points})  # fmt: skip
+    config = spec.config(job)
+    return EncoderConfig(**{**encoder_overrides(spec.budget), "seed": job.seed, "num_points": config.num_points,
+                            "clouds": config.clouds})  # fmt: skip
 
 
 def pretrain_encoder(spec: SweepSpec, job: Job, out: Path, log: Callable[[str], None] = print) -> Path:

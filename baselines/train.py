@@ -56,7 +56,9 @@ def make_vec_env(variant: str, objects: Sequence[str], config: TrainConfig, seed
     from dexbench.vector.point_cloud import BatchedPointCloudObservation
 
     kwargs = {"max_episode_steps": episode_steps(env_kwargs, task), **(env_kwargs or {})}
-    wrappers = (partial(BatchedPointCloudObservation, settings=cloud),) if variant == "geometry" else ()
+    shared = config.clouds == "original"  # the original's envs of one object drew the same points
+    wrappers = ((partial(BatchedPointCloudObservation, settings=cloud, shared_object_draws=shared),)
+                if variant == "geometry" else ())  # fmt: skip
     return dexbench.make_sb3_vec_env(list(objects), config.num_envs, vectorization="batched", wrappers=wrappers,
                                      seed=seed, task=task, collision=config.collision, **kwargs)  # fmt: skip
 
@@ -77,12 +79,12 @@ def make_model(variant: str, env: Any, config: TrainConfig, seed: int = 0, finet
     """A :class:`~baselines.sb3_ext.DexDDPG` for ``variant`` on ``env`` (trained by :mod:`baselines.cycle`)."""
     from stable_baselines3.common.buffers import DictReplayBuffer
 
-    from baselines.clouds import make_settings
+    from baselines.clouds import run_settings
     from baselines.sb3_ext import DexDDPG
 
     if variant not in VARIANTS:
         raise ValueError(f"variant must be one of {VARIANTS}, got {variant!r}")
-    policy, policy_kwargs = _policy(variant, config, cloud or make_settings(config.num_points), finetune)
+    policy, policy_kwargs = _policy(variant, config, cloud or run_settings(config), finetune)
     return DexDDPG(
         policy, env, norm_clip=config.norm_clip, obs_clip=config.obs_clip,
         buffer_size=1, replay_buffer_class=DictReplayBuffer,  # the cycle trainer keeps its own episode buffers
@@ -94,11 +96,21 @@ def make_model(variant: str, env: Any, config: TrainConfig, seed: int = 0, finet
 def load_encoder_into(model: Any, checkpoint: str | Path, cloud: Any = None) -> None:
     """Copy a pre-trained PointNet into the four networks of ``model`` (actor, critic, targets)."""
     from baselines.pointnet import load_encoder
+    from dexbench.geometry import PointCloudSettings
 
     encoder, ckpt = load_encoder(checkpoint)
     if cloud is not None and encoder.in_channels != 2 * cloud.channels:
         raise ValueError(f"{checkpoint}: the encoder takes {encoder.in_channels} channels, the run's clouds give "
                          f"{2 * cloud.channels}; pre-train with the same cloud settings")  # fmt: skip
+    theirs = ckpt.get("cloud") or {}
+    if cloud is not None and theirs:
+        differ = [k for k in ("sampling", "normalization", "vertex_normals", "normals")
+                  if theirs.get(k, PointCloudSettings().to_dict()[k]) != getattr(cloud, k)]  # fmt: skip
+        if differ:
+            pairs = ", ".join(f"{k} {theirs.get(k)!r} vs {getattr(cloud, k)!r}" for k in differ)
+            kind = "original" if cloud.per_cloud else "surface"
+            raise ValueError(f"{checkpoint}: the encoder was pre-trained on other clouds than the run's ({pairs}); "
+                             f"pre-train with `dexbench train encoder --clouds {kind}`")  # fmt: skip
     if not hasattr(model.policy, "pointnets"):
         raise ValueError("the model has no PointNet to load an encoder into")
     for net in model.policy.pointnets():
@@ -290,7 +302,7 @@ def train(
     """
     import torch
 
-    from baselines.clouds import CloudPoser, make_settings
+    from baselines.clouds import CloudPoser, run_settings
     from baselines.cycle import CycleTrainer, resolve_device
     from baselines.run_folder import run_meta, write_run
 
@@ -303,7 +315,7 @@ def train(
     device = resolve_device(config.device)
     if device.type == "cpu":
         torch.set_num_threads(threads)
-    cloud = make_settings(config.num_points)
+    cloud = run_settings(config)
     env = make_vec_env(variant, objects, config, seed, cloud, env_kwargs, task)
     try:
         model = make_model(variant, env, config, seed, finetune, cloud, device=str(device))

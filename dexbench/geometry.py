@@ -45,6 +45,7 @@ __all__ = [
     "check_collision_mode",
     "load_geometry",
     "mesh_vertices",
+    "normalize_clouds",
     "original_vertex_normals",
     "point_set",
 ]
@@ -67,6 +68,12 @@ Sampling = Literal["surface", "vertices"]
 VERTEX_NORMALS: tuple[str, ...] = ("compiled", "original")
 
 VertexNormals = Literal["compiled", "original"]
+#: How ``normalize=True`` normalises a cloud: ``object`` (dexbench's: every cloud of an object by one centre and
+#: scale, those of its point set) or ``cloud`` (the original code's ``_normalize_points``, ``wrappers.py:27-33``:
+#: each drawn cloud by its own centroid and largest radius).
+NORMALIZATIONS: tuple[str, ...] = ("object", "cloud")
+
+Normalization = Literal["object", "cloud"]
 
 
 @dataclass(frozen=True)
@@ -78,6 +85,8 @@ class PointCloudSettings:
         sampling: ``"surface"`` (area-weighted surface points, face normals, from a per-object point set) or
             ``"vertices"`` (MuJoCo's compiled mesh vertices, vertex normals).
         normalize: centre and scale every object's points into the unit sphere (see ``dexbench.wrappers.point_cloud``).
+        normalization: with ``normalize``, ``"object"`` (one centre and scale per object: the point set's) or
+            ``"cloud"`` (each drawn cloud by its own centroid and largest radius, as the original code did).
         normals: append unit normals to each point.
         vertex_normals: with ``sampling="vertices"``, whose vertex normals: ``"compiled"`` (MuJoCo 4's, of the
             scaled mesh) or ``"original"`` (the original engine's: MuJoCo 2.x's crease rule on the unscaled file,
@@ -90,6 +99,7 @@ class PointCloudSettings:
     normalize: bool = True
     normals: bool = True
     vertex_normals: VertexNormals = "compiled"
+    normalization: Normalization = "object"
 
     def __post_init__(self) -> None:
         if not is_int(self.num_points):
@@ -107,12 +117,26 @@ class PointCloudSettings:
                 "PointCloudSettings.vertex_normals='original' needs sampling='vertices' (surface points take face"
                 f" normals), got sampling={self.sampling!r}"
             )
+        if self.normalization not in NORMALIZATIONS:
+            raise ValueError(
+                f"PointCloudSettings.normalization must be one of {NORMALIZATIONS}, got {self.normalization!r}"
+            )
         for name in ("normalize", "normals"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise TypeError(f"PointCloudSettings.{name} must be a bool, got {getattr(self, name)!r}")
         object.__setattr__(self, "num_points", int(self.num_points))
         object.__setattr__(self, "normalize", bool(self.normalize))
         object.__setattr__(self, "normals", bool(self.normals))
+
+    @property
+    def per_cloud(self) -> bool:
+        """Whether each drawn cloud is normalised on its own (``normalize`` with ``normalization="cloud"``)."""
+        return self.normalize and self.normalization == "cloud"
+
+    @property
+    def point_set_normalize(self) -> bool:
+        """Whether the object's point set is normalised (per-object constants); per-cloud clouds draw raw points."""
+        return self.normalize and self.normalization == "object"
 
     @property
     def channels(self) -> int:
@@ -358,6 +382,17 @@ def build_point_set(
     return PointSet(np.ascontiguousarray(points), np.ascontiguousarray(normals), center, scale)
 
 
+def normalize_clouds(points: np.ndarray) -> np.ndarray:
+    """Clouds ``(..., N, 3)`` each centred on its own centroid and divided by its largest radius (the original's).
+
+    ``wrappers.py:27-33`` of the original normalises after posing; rotation keeps the centroid and the radii, so
+    normalising the body-frame draw first gives the same cloud up to rounding.
+    """
+    centred = points - points.mean(axis=-2, keepdims=True)
+    radius = np.sqrt((centred**2).sum(axis=-1)).max(axis=-1)[..., None, None]
+    return centred / np.where(radius > 0, radius, 1.0)
+
+
 def point_set(name: str, settings: PointCloudSettings, collision: CollisionMode = "coacd") -> PointSet:
     """The point set of object ``name`` for ``settings`` (``sampling``, ``normalize``, ``vertex_normals``); cached.
 
@@ -365,11 +400,12 @@ def point_set(name: str, settings: PointCloudSettings, collision: CollisionMode 
     the env's, so no other entry is prepared.
     """
     geometry = load_geometry(name, collision)
-    key = (geometry.visual_mesh, settings.sampling, bool(settings.normalize), settings.vertex_normals)
+    normalize = settings.point_set_normalize
+    key = (geometry.visual_mesh, settings.sampling, normalize, settings.vertex_normals)
     with _LOCK:
         pset = _POINT_SETS.get(key)
     if pset is None:
-        pset = build_point_set(geometry, settings.sampling, settings.normalize, vertex_normals=settings.vertex_normals)
+        pset = build_point_set(geometry, settings.sampling, normalize, vertex_normals=settings.vertex_normals)
         with _LOCK:
             pset = _POINT_SETS.setdefault(key, pset)
     return pset

@@ -62,6 +62,8 @@ PAPER_TABLE = [
     ("num_points", 128, "arguments_ddpg.py:83-84"),
     ("collision", "convex_hull", "dex_envs/assets/hand/manipulate_mug.xml:18, 27 (one type='mesh' geom: its hull)"),
     ("original_replay", True, "ddpg_agent.py:136-138 + replay_buffer.py:45-52 (each episode in T + 1 slots)"),
+    ("clouds", "original", "wrappers.py:41-55 (mesh_vert / mesh_normal drawn uniformly), :27-33 (each cloud "
+     "normalised on its own), :13 (every env's RandomState(args.seed))"),
 ]
 ENCODER_TABLE = [
     ("batch_size", 128, "arguments_pointnet.py:15-16"),
@@ -73,6 +75,10 @@ ENCODER_TABLE = [
     ("samples_per_epoch", 100_000, "train_pointnet.py:48 (num_data), 125-126 (__len__)"),
     ("lr_step_epochs", 5, "train_pointnet.py:167 (StepLR(step_size=5, gamma=0.5))"),
     ("lr_gamma", 0.5, "train_pointnet.py:167"),
+    ("scheduler_before_epoch", True, "train_pointnet.py:171-172 (scheduler.step() first in every epoch)"),
+    ("balanced_classes", True, "train_pointnet.py:90 (target = index % num_classes), :141 (shuffle=True)"),
+    ("clouds", "original", "train_pointnet.py:62-73 (mesh_vert / mesh_normal drawn uniformly), :75-80, :109-110 "
+     "(each cloud normalised on its own)"),
 ]
 
 
@@ -464,7 +470,7 @@ def test_smoke_oracle_multitask_geometry_end_to_end(tmp_path):
     _eval(tmp_path, multi)
 
     encoder = tmp_path / "encoder"
-    assert _train_cli(["train", "encoder", "--objects", "cube", "dice", "--epochs", "2", "--samples-per-epoch", "16",
+    assert _train_cli(["train", "encoder", "--budget", "smoke", "--objects", "cube", "dice", "--epochs", "2", "--samples-per-epoch", "16",
                        "--collision", "convex_hull", "--out", str(encoder), "--device", "cpu"]) == 0  # fmt: skip
     metrics = json.loads((encoder / "metrics.json").read_text())
     assert 0 <= metrics["train_objects"]["accuracy"] <= 1 and [h["lr"] for h in metrics["history"]] == [4.086e-4] * 2

@@ -37,7 +37,7 @@ multitask() {
 }
 geometry() {
     if [ -z "$ENCODER" ]; then
-        dexbench train encoder --out "$OUT/encoder" --samples-per-epoch "$ENCODER_SAMPLES" --threads 1
+        dexbench train encoder --budget short --out "$OUT/encoder" --samples-per-epoch "$ENCODER_SAMPLES" --threads 1
         ENCODER="$OUT/encoder/encoder.pt"
     fi
     dexbench train geometry --budget short --easy --objects $OBJECTS --total-env-steps "$STEPS" "${RATIO[@]}" \

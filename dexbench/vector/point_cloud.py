@@ -17,7 +17,7 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv, VectorWrapper
 from gymnasium.vector.utils import batch_space
 
-from dexbench.geometry import PointSet, point_set
+from dexbench.geometry import PointSet, normalize_clouds, point_set
 from dexbench.vector.options import reset_mask_of, seeds_of
 from dexbench.wrappers.point_cloud import (
     PointCloudSettings,
@@ -36,6 +36,9 @@ class BatchedPointCloudObservation(VectorWrapper):
         env: a ``DexHandVectorEnv`` (possibly wrapped).
         settings, goal_cloud, num_points, normals, sampling, normalize: as
             :class:`~dexbench.PointCloudObservation` (a :class:`PointCloudSettings` or its dict, and overrides).
+        shared_object_draws: sub-envs of one object seed their draws with the seed of the first of them, so
+            sub-envs stepped in lockstep draw the same points, as the original's envs did (each seeded its own
+            ``RandomState(args.seed)``, ``wrappers.py:13``); off, each sub-env has its own stream.
 
     Clouds are float32 ``(N, num_points, settings.channels)``. ``reset(seed=...)`` re-seeds the draws of the
     sub-envs it resets with a seed; with ``options["reset_mask"]`` the other sub-envs keep their clouds.
@@ -51,8 +54,10 @@ class BatchedPointCloudObservation(VectorWrapper):
         normals: bool | None = None,
         sampling: Sampling | None = None,
         normalize: bool | None = None,
+        shared_object_draws: bool = False,
     ) -> None:
         super().__init__(env)
+        self.shared_object_draws = bool(shared_object_draws)
         if not hasattr(env.unwrapped, "sub_env_objects"):
             raise TypeError("BatchedPointCloudObservation wraps a DexHandVectorEnv")
         overrides = dict(num_points=num_points, normals=normals, sampling=sampling, normalize=normalize)
@@ -82,10 +87,14 @@ class BatchedPointCloudObservation(VectorWrapper):
     def reset(self, *, seed: Any = None, options: dict[str, Any] | None = None) -> tuple[dict, dict]:
         """Reset the vector env; sub-envs reset with a seed re-seed their point draws."""
         mask = reset_mask_of(dict(options or {}), self.num_envs)
-        for i, s in enumerate(seeds_of(seed, self.num_envs)):
+        seeds = seeds_of(seed, self.num_envs)
+        obs, infos = self.env.reset(seed=seed, options=options)
+        if self.shared_object_draws:
+            names = list(self.env.unwrapped.sub_env_objects)
+            seeds = [seeds[names.index(name)] for name in names]
+        for i, s in enumerate(seeds):
             if mask[i] and s is not None:
                 self._rngs[i] = draw_rng(s)
-        obs, infos = self.env.reset(seed=seed, options=options)
         return self._with_clouds(obs, np.flatnonzero(mask)), infos
 
     def step(self, actions: Any) -> tuple[dict, np.ndarray, np.ndarray, np.ndarray, dict]:
@@ -131,6 +140,8 @@ class BatchedPointCloudObservation(VectorWrapper):
             points[row] = pset.points.take(idx, axis=0)  # ndarray.take: a fraction of fancy indexing's cost
             if normals is not None:
                 normals[row] = pset.normals.take(idx, axis=0)
+        if self.settings.per_cloud:
+            points = normalize_clouds(points)
         out = {"point_cloud": self._pose(points, normals, _rotations_t(obs["achieved_goal"]))}
         if self.goal_cloud:
             out["goal_point_cloud"] = self._pose(points, normals, self._goal_rotations_t(obs["desired_goal"], ids))

@@ -19,6 +19,10 @@ of the smallest centred sphere holding them (per object constants: the map is in
 goal correspondence exact, and every cloud lies in the unit sphere). The original code normalised each
 sampled cloud by its own centroid and maximum radius. Normals are rotated, never scaled: they stay unit.
 
+``normalization="cloud"`` normalises each drawn cloud on its own instead, as the original did: the point set
+stays in body-frame metres and a draw is centred on its own centroid and divided by its largest radius (the
+goal cloud takes the same map, so point ``i`` of both clouds is still one surface point).
+
 ``sampling="vertices"`` draws MuJoCo's compiled vertices of the visual mesh (repeated STL corners merged:
 mug 1,912 vertices, not 11,472 triangle corners) with MuJoCo's vertex normals, read from the asset cache
 entry. The original code drew from MuJoCo 1.50's compiled ``mesh_vert``/``mesh_normal`` of the object;
@@ -43,6 +47,7 @@ from dexbench.geometry import (
     PointCloudSettings,
     PointSet,
     Sampling,
+    normalize_clouds,
     point_set,
 )
 from dexbench.geometry import build_point_set as _build_geometry_point_set
@@ -176,6 +181,8 @@ class PointCloudObservation(gym.ObservationWrapper, gym.utils.RecordConstructorA
         pset = self.point_set()
         idx = self._rng.integers(0, len(pset.points), self.settings.num_points)
         points, normals = pset.points[idx], pset.normals[idx]
+        if self.settings.per_cloud:
+            points = normalize_clouds(points)
         out = dict(observation)
         out["point_cloud"] = self._rotate(points, normals, observation["achieved_goal"])
         if self.goal_cloud:
