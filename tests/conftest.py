@@ -17,6 +17,9 @@ The named tiers run with ``pytest -m TIER`` (CI runs each as its own step, see `
 - ``coacd``: the invariant, mass and physics checks on CoACD geometry (the fast tier runs them on the convex
   hull of every object) for :data:`COACD_OBJECTS`, preparing each asset it needs.
 - ``bench``: the benchmarks' own tests (``benchmarks/**/test_*.py``, marked here by path).
+- ``warp``: the warp backend on Warp's CPU device.
+- ``rliable``: dexbench's statistics against rliable itself (``tests/test_rliable_crosscheck.py``; rliable needs
+  pandas < 3, so CI runs this tier in a venv of its own).
 """
 
 from __future__ import annotations
@@ -72,7 +75,7 @@ COACD_OBJECTS = (
     "wine_glass",
 )
 #: The named tiers (pytest markers, registered in pyproject.toml) and the tier of files marked by path.
-TIERS = ("docs", "coacd", "bench")
+TIERS = ("docs", "coacd", "bench", "warp", "rliable")
 TIER_BY_PATH = {"benchmarks": "bench"}
 HOW_TO_GET_MESHES = (
     "set DEXBENCH_ASSET_SOURCE to a local copy of geometry-dex's dex_envs/assets/stls/hand "

@@ -470,7 +470,8 @@ def test_smoke_oracle_multitask_geometry_end_to_end(tmp_path):
     _eval(tmp_path, multi)
 
     encoder = tmp_path / "encoder"
-    assert _train_cli(["train", "encoder", "--budget", "smoke", "--objects", "cube", "dice", "--epochs", "2", "--samples-per-epoch", "16",
+    assert _train_cli(["train", "encoder", "--budget", "smoke", "--objects", "cube", "dice", "--epochs",
+                       "2", "--samples-per-epoch", "16",
                        "--collision", "convex_hull", "--out", str(encoder), "--device", "cpu"]) == 0  # fmt: skip
     metrics = json.loads((encoder / "metrics.json").read_text())
     assert 0 <= metrics["train_objects"]["accuracy"] <= 1 and [h["lr"] for h in metrics["history"]] == [4.086e-4] * 2

@@ -324,14 +324,6 @@ def test_bootstrap_known_cases():
     assert strat.low == pytest.approx(strat.high)
 
 
-def test_bootstrap_against_rliable_optional():
-    rliable = pytest.importorskip("rliable.library", reason="optional cross-check against rliable")
-    x = np.random.default_rng(3).uniform(size=(5, 20))
-    ours = stratified_bootstrap_ci(x, iqm, reps=5000)
-    _, cis = rliable.get_interval_estimates({"m": x}, lambda s: np.array([iqm(s)]), reps=5000)
-    assert ours.low == pytest.approx(cis["m"][0][0], abs=0.03)
-
-
 # ---------------------------------------------------------------------------------------- policy card
 def _card(**kw):
     from dexbench.eval.card import PolicyCard

@@ -55,7 +55,8 @@ def test_batched_clouds_equal_the_single_wrappers_and_object_draws_can_be_shared
     from dexbench.vector import BatchedPointCloudObservation, make_vec
 
     names = ["cube", "mug"]  # sub-envs: cube, cube, mug, mug
-    vec = BatchedPointCloudObservation(make_vec(names, num_envs=4, vectorization="batched", collision="convex_hull"), ORIGINAL)
+    vec = BatchedPointCloudObservation(make_vec(names, num_envs=4, vectorization="batched", collision="convex_hull"),
+                                       ORIGINAL)  # fmt: skip
     obs, _ = vec.reset(seed=5)
     single = PointCloudObservation(DexRotateEnv("cube", collision="convex_hull"), ORIGINAL)
     one, _ = single.reset(seed=5)
