@@ -40,6 +40,9 @@ class TrainConfig:
         n_sampled_goal: HER ``future`` relabelling with probability ``1 - 1 / (1 + k)``.
         normalizer_samples_per_cycle: HER-sampled transitions of the new episodes that update the running
             statistics each cycle (the original: one episode length).
+        normalizer_prior: start the normaliser as the original's: a count of 1 with zero sums, mean 0 and std 1
+            until the first update (``baselines.sb3_ext.RunningNormalizer``); off, the first cycle acts on raw
+            values and the statistics are the samples' own.
         critic_outputs: values the geometry critic outputs (the original: 20, one per action dimension, all
             trained; the actor maximises their mean); 1 is the clean variant.
         encoder_bn_train: the frozen PointNet's batch norm in train mode during updates (the original's quirk).
@@ -75,6 +78,7 @@ class TrainConfig:
     obs_clip: float = 200.0
     n_sampled_goal: int = 4
     normalizer_samples_per_cycle: int = 100
+    normalizer_prior: bool = False
     critic_outputs: int = 20
     encoder_bn_train: bool = True
     num_points: int = 128
@@ -159,13 +163,13 @@ class Budget:
 #: Its geometry: each object is one ``type="mesh"`` geom of the whole mesh (``manipulate_<object>.xml``), which
 #: MuJoCo collides by its convex hull; its buffer stores each episode ``T + 1`` times.
 _PAPER = TrainConfig(total_env_steps=40_000_000, checkpoint_every=1_000_000, collision="convex_hull",
-                     original_replay=True, clouds="original")  # fmt: skip
+                     original_replay=True, clouds="original", normalizer_prior=True)  # fmt: skip
 
 #: What ``--clean`` changes: the original's quirks off (one-output critic, eval-mode PointNet batch norm, each
-#: episode stored once, surface clouds); on the ``paper`` budget it also trains on CoACD (unless
-#: ``--collision`` is given).
+#: episode stored once, surface clouds, no normaliser prior); on the ``paper`` budget it also trains on CoACD
+#: (unless ``--collision`` is given).
 CLEAN_CHANGES: dict[str, Any] = {"critic_outputs": 1, "encoder_bn_train": False, "original_replay": False,
-                                 "clouds": "surface"}  # fmt: skip
+                                 "clouds": "surface", "normalizer_prior": False}  # fmt: skip
 #: CPU-sized cycle: 2 whole episodes per cycle (200 env steps) and the paper's replay ratio, networks 3 x 256.
 _SHORT = TrainConfig(
     total_env_steps=200_000, rollouts_per_cycle=2, num_envs=1, hidden=(256, 256, 256), buffer_per_object=200_000,

@@ -25,12 +25,18 @@ class RunningNormalizer:
 
     As in the original code: the std is floored at ``eps`` and observations are first clipped to
     ``+-obs_clip``. Statistics are updated from every training batch, i.e. including HER-relabelled goals.
+
+    ``prior``: the original's start (``normalizer.py:16-25``): a count of 1 with zero sums, so every mean is
+    ``sum / (n + 1)``, and before the first update values are normalised by mean 0 and std 1 (clipped to
+    ``+-clip``). Without it the statistics are the samples' own and values pass raw until the first update.
     """
 
-    def __init__(self, keys: Iterable[str], clip: float = 5.0, eps: float = 0.01, obs_clip: float = 200.0) -> None:
+    def __init__(self, keys: Iterable[str], clip: float = 5.0, eps: float = 0.01, obs_clip: float = 200.0,
+                 prior: bool = False) -> None:  # fmt: skip
         self.keys = tuple(keys)
         self.clip, self.eps, self.obs_clip = float(clip), float(eps), float(obs_clip)
-        self.count = 0.0
+        self.prior = bool(prior)
+        self.count = 1.0 if self.prior else 0.0
         self.sum: dict[str, np.ndarray] = {}
         self.sumsq: dict[str, np.ndarray] = {}
 
@@ -77,9 +83,16 @@ class RunningNormalizer:
             return dict(obs)
         out = dict(obs)
         for key in self.keys:
-            if key not in obs or key not in self.sum:
+            if key not in obs:
                 continue
             x = obs[key]
+            if key not in self.sum:  # no update yet: the prior's mean 0 and std 1, or the raw value
+                if getattr(self, "prior", False):
+                    clip = th.clamp if isinstance(x, th.Tensor) else np.clip
+                    out[key] = clip(clip(x, -self.obs_clip, self.obs_clip), -self.clip, self.clip)
+                    if not isinstance(x, th.Tensor):
+                        out[key] = np.asarray(out[key], dtype=np.float32)
+                continue
             if isinstance(x, th.Tensor):  # cached device statistics: no numpy work per call
                 m, s = self._tensor_stats(key, x)
                 out[key] = th.clamp((th.clamp(x, -self.obs_clip, self.obs_clip) - m) / s, -self.clip, self.clip)
@@ -98,11 +111,13 @@ class DexDDPG(DDPG):
     Args:
         norm_clip: clip of normalised values.
         obs_clip: clip of raw observations before normalising.
+        norm_prior: the normaliser starts as the original's (:class:`RunningNormalizer`'s ``prior``).
         **kwargs: passed to SB3's ``DDPG`` (``tau``: the polyak step of :meth:`update_targets`).
     """
 
-    def __init__(self, *args: Any, norm_clip: float = 5.0, obs_clip: float = 200.0, **kwargs: Any) -> None:
-        self.normalizer = RunningNormalizer(NORMALIZED_KEYS, clip=norm_clip, obs_clip=obs_clip)
+    def __init__(self, *args: Any, norm_clip: float = 5.0, obs_clip: float = 200.0, norm_prior: bool = False,
+                 **kwargs: Any) -> None:  # fmt: skip
+        self.normalizer = RunningNormalizer(NORMALIZED_KEYS, clip=norm_clip, obs_clip=obs_clip, prior=norm_prior)
         super().__init__(*args, **kwargs)
 
     def predict(self, observation, state=None, episode_start=None, deterministic=False):

@@ -86,7 +86,7 @@ def make_model(variant: str, env: Any, config: TrainConfig, seed: int = 0, finet
         raise ValueError(f"variant must be one of {VARIANTS}, got {variant!r}")
     policy, policy_kwargs = _policy(variant, config, cloud or run_settings(config), finetune)
     return DexDDPG(
-        policy, env, norm_clip=config.norm_clip, obs_clip=config.obs_clip,
+        policy, env, norm_clip=config.norm_clip, obs_clip=config.obs_clip, norm_prior=config.normalizer_prior,
         buffer_size=1, replay_buffer_class=DictReplayBuffer,  # the cycle trainer keeps its own episode buffers
         tau=1.0 - config.polyak, gamma=config.gamma, policy_kwargs=policy_kwargs, seed=seed, device=device,
         verbose=0,

@@ -62,6 +62,8 @@ PAPER_TABLE = [
     ("num_points", 128, "arguments_ddpg.py:83-84"),
     ("collision", "convex_hull", "dex_envs/assets/hand/manipulate_mug.xml:18, 27 (one type='mesh' geom: its hull)"),
     ("original_replay", True, "ddpg_agent.py:136-138 + replay_buffer.py:45-52 (each episode in T + 1 slots)"),
+    ("normalizer_prior", True, "rl_modules/normalizer.py:22-25 (total_count starts at 1, mean 0 and std 1 until "
+     "the first recompute_stats), :66-77"),
     ("clouds", "original", "wrappers.py:41-55 (mesh_vert / mesh_normal drawn uniformly), :27-33 (each cloud "
      "normalised on its own), :13 (every env's RandomState(args.seed))"),
 ]
@@ -276,6 +278,24 @@ def test_normalizer_statistics_and_tensor_cache():
     norm.update({"x": data + 10})  # the cached device statistics follow the update
     np.testing.assert_allclose(norm.normalize({"x": th.as_tensor(data[:5])})["x"].numpy(),
                                norm.normalize({"x": data[:5]})["x"], atol=1e-5)  # fmt: skip
+
+
+def test_normalizer_prior_is_the_originals():
+    """``rl_modules/normalizer.py``: total_count starts at 1 (zero sums); mean 0, std 1 until the first update."""
+    norm = RunningNormalizer(["x"], clip=5.0, eps=0.01, prior=True)
+    first = np.array([[7.0, -0.5, 300.0]])
+    assert norm.normalize({"x": first})["x"].tolist() == [[5.0, -0.5, 5.0]]  # clip((v - 0) / 1, -5, 5)
+    assert RunningNormalizer(["x"]).normalize({"x": first})["x"] is first  # no prior: raw until an update
+    data = np.random.default_rng(1).normal(2.0, 3.0, size=(100, 3))
+    norm.update({"x": data})
+    total_sum, total_sumsq, total_count = data.sum(0), np.square(data).sum(0), 1.0 + len(data)  # the original's
+    mean = total_sum / total_count
+    std = np.sqrt(np.maximum(0.01**2, total_sumsq / total_count - np.square(mean)))
+    ours_mean, ours_std = norm.stats("x")
+    np.testing.assert_allclose(ours_mean, mean, rtol=1e-12)
+    np.testing.assert_allclose(ours_std, std, rtol=1e-12)
+    tensor = norm.normalize({"x": th.as_tensor(first)})["x"].numpy()
+    np.testing.assert_allclose(tensor, np.clip((first - mean) / std, -5, 5), rtol=1e-6)
 
 
 # ---------------------------------------------------------------------------- geometry networks, clouds
