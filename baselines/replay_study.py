@@ -74,12 +74,17 @@ def simulate(capacity: int, episodes_per_cycle: int, copies: int, cycles: int, s
 
 
 def paper_figures(cycles: int = 50, seed: int = 0) -> list[BufferFigures]:
-    """The ``paper`` multi-task (85 objects) and oracle buffers under both storage rules."""
-    paper = BUDGETS["paper"].configs
+    """The ``paper`` multi-task (85 objects) and oracle buffers and the ``lite`` multi-task's, both storage rules.
+
+    The ``lite`` multi-task buffer (10 objects) is the one ``benchmarks/studies/replay_comparison.py`` trains with.
+    """
+    paper, lite = BUDGETS["paper"].configs, BUDGETS["lite"].configs["multitask"]
+    lite_objects = lite.num_envs  # one env per Lite training object
     settings = (
         ("multitask", paper["multitask"].buffer_capacity(MULTITASK_OBJECTS),
          paper["multitask"].rollouts_per_cycle // MULTITASK_OBJECTS),
         ("oracle", paper["oracle"].buffer_capacity(1), paper["oracle"].rollouts_per_cycle),
+        ("lite multitask", lite.buffer_capacity(lite_objects), lite.rollouts_per_cycle // lite_objects),
     )  # fmt: skip
     rows = []
     for setting, capacity, per_cycle in settings:

@@ -63,7 +63,7 @@ PAPER_TABLE = [
     ("collision", "convex_hull", "dex_envs/assets/hand/manipulate_mug.xml:18, 27 (one type='mesh' geom: its hull)"),
     ("original_replay", True, "ddpg_agent.py:136-138 + replay_buffer.py:45-52 (each episode in T + 1 slots)"),
     ("normalizer_prior", True, "rl_modules/normalizer.py:22-25 (total_count starts at 1, mean 0 and std 1 until "
-     "the first recompute_stats), :66-77"),
+     "the first recompute_stats), :65-77"),
     ("clouds", "original", "wrappers.py:41-55 (mesh_vert / mesh_normal drawn uniformly), :27-33 (each cloud "
      "normalised on its own), :13 (every env's RandomState(args.seed))"),
 ]
