@@ -67,6 +67,9 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--easy", action="store_true", help="train on the task's easy preset (learning checks)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--threads", type=_int_at_least(1, "--threads"), default=1, help="torch threads on a CPU")
+    p.add_argument("--backend", choices=("cpu", "warp"), default="cpu",
+                   help="simulation backend of the training envs (warp: the warp extra; oracle and multi-task "
+                   "collect on its device, the networks on --device)")  # fmt: skip
 
 
 def register(subparsers: Any) -> None:
@@ -200,14 +203,19 @@ def run_train(args: argparse.Namespace) -> int:
             raise ValueError(f"--budget {args.budget} trains the {budget.track} track's task, rotate; drop --task "
                              f"{args.task}")  # fmt: skip
         env_kwargs = easy_kwargs(args.task) if args.easy else budget.env_kwargs
-    except (ValueError, FileNotFoundError, LookupError) as err:
+        if args.backend != "cpu":
+            from dexbench.backends import backend_class
+
+            backend_class(args.backend)  # a missing extra is a one-line error before any work
+    except (ValueError, FileNotFoundError, LookupError, ImportError) as err:
         return _fail(err)
     label = args.object if args.variant == "oracle" else len(objects)
     run_dir = Path(args.run_dir or f"runs/{args.task}-{args.variant}-{label}-{args.budget}-s{args.seed}")
     try:
         model = train(args.variant, run_dir, objects=objects, config=config, seed=args.seed, encoder=args.encoder,
                       finetune=args.finetune, resume=args.resume, budget=args.budget, env_kwargs=env_kwargs,
-                      task=args.task, progress=not args.no_progress, threads=args.threads)  # fmt: skip
+                      task=args.task, progress=not args.no_progress, threads=args.threads,
+                      backend=args.backend)  # fmt: skip
     except (ValueError, FileNotFoundError) as err:
         return _fail(err)
     # An oracle is evaluated on its own object; multi-task policies on the held-out split.

@@ -94,6 +94,19 @@ class CycleTrainer:
         #: Train-mode batch norm (the geometry ``paper`` network) needs each object's batch on its own.
         self.per_object_forward = poser is not None and config.encoder_bn_train and len(self.objects) > 1
         self._one_encoder = False  # set per learn(): see _encode_once
+        self.seed = int(seed)
+        self.device_episodes: Any = None  # set by collect_on_device()
+
+    def collect_on_device(self) -> None:
+        """Collect on the ``warp`` backend's device (:mod:`baselines.device_collection`); needs a warp env."""
+        from baselines.device_collection import DeviceEpisodes, warp_vector_env
+
+        venv = warp_vector_env(self.env)
+        if venv is None:
+            raise ValueError("collection on the device needs a training env on the warp backend")
+        if self.poser is not None:
+            raise ValueError("the geometry variant collects through the vector env (its clouds are made there)")
+        self.device_episodes = DeviceEpisodes(self, venv, self.seed)
 
     # ------------------------------------------------------------------------------------------ acting
     def _tensors(self, obs: dict[str, np.ndarray]) -> dict[str, th.Tensor]:
@@ -114,6 +127,8 @@ class CycleTrainer:
 
     def _one_pass(self) -> tuple[dict[str, np.ndarray], np.ndarray]:
         """One episode on every sub-env: episode arrays (envs, T(+1), dim) and last-step success."""
+        if self.device_episodes is not None:
+            return self.device_episodes.one_pass(self.seed)
         n, horizon = self.env.num_envs, self.horizon
         obs = self._obs if self._obs is not None else self.env.reset()
         out = {"obs": np.empty((n, horizon + 1, self.replay.arrays["obs"].shape[-1]), np.float32),

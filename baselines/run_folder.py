@@ -36,11 +36,12 @@ class RunFolderError(ValueError):
 
 
 def run_meta(*, task: str, variant: str, objects: list[str], seed: int, budget: str | None, config: dict[str, Any],
-             encoder: str | None, finetune: bool, env_kwargs: dict[str, Any]) -> dict[str, Any]:  # fmt: skip
-    """The content of ``run.json`` for a new run."""
+             encoder: str | None, finetune: bool, env_kwargs: dict[str, Any],
+             backend: str = "cpu") -> dict[str, Any]:  # fmt: skip
+    """The content of ``run.json`` for a new run (``backend`` recorded when it is not ``cpu``)."""
     return {"format": RUN_FORMAT, "task": task, "variant": variant, "objects": list(objects), "seed": int(seed),
             "budget": budget, "config": config, "encoder": encoder, "finetune": bool(finetune),
-            "env_kwargs": env_kwargs}  # fmt: skip
+            "env_kwargs": env_kwargs, **({"backend": backend} if backend != "cpu" else {})}  # fmt: skip
 
 
 def write_run(run_dir: Path, meta: dict[str, Any]) -> Path:

@@ -44,12 +44,13 @@ def budget_config(budget: str, variant: str, n_objects: int | None = None) -> Tr
 
 
 def make_vec_env(variant: str, objects: Sequence[str], config: TrainConfig, seed: int, cloud: Any = None,
-                 env_kwargs: dict[str, Any] | None = None, task: str = "rotate"):  # fmt: skip
+                 env_kwargs: dict[str, Any] | None = None, task: str = "rotate", backend: str = "cpu"):  # fmt: skip
     """SB3 ``VecEnv`` over the batched vector env of ``task``: ``num_envs`` sub-envs, each object its own.
 
     ``dexbench.make_sb3_vec_env(..., vectorization="batched")``: one process, MuJoCo's batched stepping on a
     thread pool, autoreset in the ending step; the geometry variant adds the batched point-cloud wrapper with the
-    run's ``cloud`` settings. ``env_kwargs``: ``config`` (e.g. a preset), ``max_episode_steps``.
+    run's ``cloud`` settings. ``env_kwargs``: ``config`` (e.g. a preset), ``max_episode_steps``. ``backend``:
+    the vector env's simulation backend (``cpu``, or ``warp`` with the ``warp`` extra).
     """
     from functools import partial
 
@@ -59,6 +60,8 @@ def make_vec_env(variant: str, objects: Sequence[str], config: TrainConfig, seed
     shared = config.clouds == "original"  # the original's envs of one object drew the same points
     wrappers = ((partial(BatchedPointCloudObservation, settings=cloud, shared_object_draws=shared),)
                 if variant == "geometry" else ())  # fmt: skip
+    if backend != "cpu":
+        kwargs["backend"] = backend
     return dexbench.make_sb3_vec_env(list(objects), config.num_envs, vectorization="batched", wrappers=wrappers,
                                      seed=seed, task=task, collision=config.collision, **kwargs)  # fmt: skip
 
@@ -295,10 +298,14 @@ def train(
     log: Callable[[str], None] = print,
     progress: bool = True,
     threads: int = 1,
+    backend: str = "cpu",
 ) -> Path:
     """Train ``variant`` on ``objects`` of ``task`` with the cycle scheme; returns ``run_dir/model.zip``.
 
     ``threads``: torch threads on a CPU device (1 by default: the vector env's batch threads use the others).
+    ``backend``: the training envs' simulation backend. On ``warp`` the oracle and multi-task variants collect on
+    the device (:mod:`baselines.device_collection`: actor, noise and controls there, the episode to the host once
+    at its end); the geometry variant collects through the vector env. Evaluation runs on ``cpu`` either way.
     """
     import torch
 
@@ -310,13 +317,13 @@ def train(
     check_inputs(variant, objects, config, seed, encoder, task)
     meta = run_meta(task=task, variant=variant, objects=list(objects), seed=seed, budget=budget,
                     config=config.to_dict(), encoder=str(encoder) if encoder else None, finetune=finetune,
-                    env_kwargs=env_kwargs or {})  # fmt: skip
+                    env_kwargs=env_kwargs or {}, backend=backend)  # fmt: skip
     stored = _stored_run(run_dir, resume, json.loads(json.dumps(meta)), log)
     device = resolve_device(config.device)
     if device.type == "cpu":
         torch.set_num_threads(threads)
     cloud = run_settings(config)
-    env = make_vec_env(variant, objects, config, seed, cloud, env_kwargs, task)
+    env = make_vec_env(variant, objects, config, seed, cloud, env_kwargs, task, backend)
     try:
         model = make_model(variant, env, config, seed, finetune, cloud, device=str(device))
         if encoder is not None:
@@ -325,6 +332,8 @@ def train(
         reward = reward_function(objects, config.collision, env_kwargs, task)
         trainer = CycleTrainer(model, env, objects, config, reward, seed=seed, poser=poser,
                                horizon=episode_steps(env_kwargs, task))  # fmt: skip
+        if backend == "warp" and variant != "geometry":
+            trainer.collect_on_device()
         resumed = stored is not None and _resume(run_dir, trainer, log)
         run_dir.mkdir(parents=True, exist_ok=True)
         write_run(run_dir, stored if resumed else meta)  # a resumed unversioned run.json gets its format key

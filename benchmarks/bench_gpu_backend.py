@@ -13,7 +13,11 @@ split, uniform object draws at every reset, random actions uniform in [-1, 1], `
   frozen worlds included) / wall time; ``device_physics_steps_per_s``: ``n_substeps`` substeps of every world
   replayed back to back, no host work (the engine's ceiling on this device);
 - ``data_bytes_per_world``: MuJoCo Warp ``Data`` arrays (contacts, constraints, state) over N;
-  ``distinct_objects``: objects the worlds ran.
+  ``distinct_objects``: objects the worlds ran;
+- ``collect_env_steps_per_s``: the cycle trainer's collection on the device end to end
+  (``baselines.device_collection``: the reset of every world, then ``episode`` steps of the paper's 3 x 768
+  actor with exploration noise on the device, the episode copied to the host once), N x episode / wall time, on
+  the first 64 training objects (N must be a multiple of the object count; fewer objects for fewer worlds).
 """
 
 from __future__ import annotations
@@ -68,7 +72,39 @@ def measure(n: int, steps: int, episode: int, settle: int | None, collision: str
         "pieces_per_world": backend.world.pieces, "model_builds": backend.builds, "device": backend.device,
     }  # fmt: skip
     env.close()
+    result["collect_env_steps_per_s"] = round(_collect_rate(n, episode, settle, collision, device), 1)
     return result
+
+
+def _collect_rate(n: int, episode: int, settle: int | None, collision: str, device: str | None) -> float:
+    """Env steps/s of one device-collected pass of ``n`` worlds (see the module doc), after a warm-up pass."""
+    import torch as th
+    import warp as wp
+
+    from baselines.configs import BUDGETS
+    from baselines.cycle import CycleTrainer
+    from baselines.train import make_model, make_vec_env, reward_function
+    from dexbench.backends.warp import warp_options
+    from dexbench.objects import objects_of
+
+    objects = list(objects_of("train"))[: min(64, n)]
+    config = BUDGETS["paper"].configs["multitask"].replace(num_envs=n, rollouts_per_cycle=n, collision=collision)
+    kwargs = {"max_episode_steps": episode, "config": {} if settle is None else {"settle_steps": settle}}
+    torch_device = "cuda" if th.cuda.is_available() and (device or "cuda").startswith("cuda") else "cpu"
+    with warp_options(device=device, objects=objects):
+        env = make_vec_env("multitask", objects, config, 0, env_kwargs=kwargs, backend="warp")
+    try:
+        model = make_model("multitask", env, config, seed=0, device=torch_device)
+        trainer = CycleTrainer(model, env, objects, config, reward_function(objects, collision, kwargs), seed=0,
+                               horizon=episode)  # fmt: skip
+        trainer.collect_on_device()
+        trainer._one_pass()  # warm-up: kernels, the CUDA graph, the model's first rows
+        wp.synchronize()
+        start = time.perf_counter()
+        trainer._one_pass()
+        return n * episode / (time.perf_counter() - start)
+    finally:
+        env.close()
 
 
 def _count_substeps(backend: Any) -> dict[str, int]:
@@ -120,7 +156,8 @@ def main(argv: list[str] | None = None) -> None:
         print(
             f"N={n:6d}  env steps/s {r['env_steps_per_s']:10.1f}  physics steps/s {r['physics_steps_per_s']:12.1f}  "
             f"device-only {r['device_physics_steps_per_s']:12.1f}  first reset {r['first_reset_s']:7.2f} s  "
-            f"data/world {r['data_bytes_per_world'] / 1024:.1f} KiB  objects {r['distinct_objects']}",
+            f"data/world {r['data_bytes_per_world'] / 1024:.1f} KiB  objects {r['distinct_objects']}  "
+            f"collection env steps/s {r['collect_env_steps_per_s']:10.1f}",
             flush=True,
         )
     label = (

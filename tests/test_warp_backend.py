@@ -182,3 +182,61 @@ def test_make_vec_train_split_steps_on_cpu() -> None:
         assert isinstance(envs.unwrapped.get_data(0), mujoco.MjData)
     finally:
         envs.close()
+
+
+# ------------------------------------------------------------------------------- training on the device
+def _trainer(backend: str, noise: bool):
+    """A smoke multi-task trainer on 2 objects (episodes of 4 steps), its envs on ``backend``."""
+    th = pytest.importorskip("torch")
+    from baselines.configs import BUDGETS
+    from baselines.cycle import CycleTrainer
+    from baselines.train import make_model, make_vec_env, reward_function
+
+    th.manual_seed(0)
+    config = BUDGETS["smoke"].configs["multitask"].replace(num_envs=2, rollouts_per_cycle=2, total_env_steps=16)
+    if not noise:
+        config = config.replace(action_noise=0.0, random_eps=0.0)
+    objects, kwargs = ["cube", "apple"], {"max_episode_steps": 4, "config": {"settle_steps": 2}}
+    env = make_vec_env("multitask", objects, config, 0, env_kwargs=kwargs, backend=backend)
+    model = make_model("multitask", env, config, seed=0)
+    reward = reward_function(objects, config.collision, kwargs)
+    trainer = CycleTrainer(model, env, objects, config, reward, seed=0, horizon=4)
+    return trainer, env
+
+
+def test_device_collection_matches_the_vector_env_path() -> None:
+    """Without noise, a pass collected on the device equals the pass through the vector env on the same backend."""
+    host, host_env = _trainer("warp", noise=False)
+    device, device_env = _trainer("warp", noise=False)
+    device.collect_on_device()
+    try:
+        a, a_success = host._one_pass()
+        b, b_success = device._one_pass()
+        for key in ("obs", "ag", "g", "actions"):
+            assert a[key].shape == b[key].shape, key
+            np.testing.assert_allclose(a[key], b[key], atol=1e-4, err_msg=key)  # float32 controls: ulps apart
+        assert np.array_equal(a_success, b_success)
+    finally:
+        host_env.close()
+        device_env.close()
+
+
+def test_training_cycles_collect_on_the_device() -> None:
+    """Cycles of device collection fill the buffers and train; the trainer refuses a device path it cannot take."""
+    trainer, env = _trainer("warp", noise=True)
+    try:
+        trainer.collect_on_device()
+        before = [p.detach().clone() for p in trainer.model.actor.parameters()]
+        stats = []
+        trainer.run(16, stats.append)
+        assert trainer.env_steps == 16 and len(stats) == 2 and trainer.replay.sizes.tolist() == [2, 2]
+        assert any(not np.array_equal(b, p.detach()) for b, p in zip(before, trainer.model.actor.parameters(),
+                                                                       strict=True))  # fmt: skip
+    finally:
+        env.close()
+    cpu, cpu_env = _trainer("cpu", noise=True)
+    try:
+        with pytest.raises(ValueError, match="warp backend"):
+            cpu.collect_on_device()
+    finally:
+        cpu_env.close()

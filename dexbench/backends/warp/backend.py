@@ -120,6 +120,7 @@ class WarpBackend:
         self.builds = 0
         self._graphs: dict[int, Any] = {}
         self._rows_dirty = True
+        self._columns: Any = None  # the observation's qpos/qvel columns on the device (observation_torch)
 
     # ------------------------------------------------------------------------------------------ model
     def assign(self, index: int, sim: ObjectSim) -> None:
@@ -164,6 +165,7 @@ class WarpBackend:
             self._advance = wp.zeros(n, dtype=int)
             self._saved = {f: wp.empty_like(getattr(self.d, f)) for f in STATE_FIELDS}
         self._graphs.clear()
+        self._columns = None
         self.builds += 1
         self._rows_dirty = True
         if self._ctrl is None:
@@ -381,23 +383,51 @@ class WarpBackend:
 
     def observe_torch(self) -> dict[str, Any]:
         """The observation as torch tensors on the device (float32; ``observation`` gathered on the device)."""
-        parts = next(iter(self._sims.values())).slices
-        nq = self.world.model.nq
-        columns = np.zeros(OBS_DIM, dtype=np.int32)
-        columns[HAND_QPOS] = np.arange(parts.hand_qpos.start, parts.hand_qpos.stop)
-        columns[HAND_QVEL] = nq + np.arange(parts.hand_qvel.start, parts.hand_qvel.stop)
-        columns[OBJECT_QPOS] = np.arange(parts.object_qpos.start, parts.object_qpos.stop)
-        columns[OBJECT_QVEL] = nq + np.arange(parts.object_qvel.start, parts.object_qvel.stop)
+        observation = self.observation_torch()
         with wp.ScopedDevice(self.device):
-            out = wp.empty((self.num_envs, OBS_DIM), dtype=float)
-            wp.launch(
-                kernels.gather_columns, dim=out.shape, inputs=[self.d.qpos, self.d.qvel, wp.array(columns)],
-                outputs=[out],
-            )  # fmt: skip
-            observation = wp.to_torch(out)
             goals = wp.to_torch(wp.array(self.goals.astype(np.float32)))
         quat = observation[:, OBS_LAYOUT.object_quat.slice]
         return {"observation": observation, "achieved_goal": quat, "desired_goal": goals}
+
+    def observation_torch(self) -> Any:
+        """The ``observation`` array (N, 61) as a float32 torch tensor on the device: one gather, no host copy."""
+        if self._columns is None:
+            parts = next(iter(self._sims.values())).slices
+            nq = self.world.model.nq
+            columns = np.zeros(OBS_DIM, dtype=np.int32)
+            columns[HAND_QPOS] = np.arange(parts.hand_qpos.start, parts.hand_qpos.stop)
+            columns[HAND_QVEL] = nq + np.arange(parts.hand_qvel.start, parts.hand_qvel.stop)
+            columns[OBJECT_QPOS] = np.arange(parts.object_qpos.start, parts.object_qpos.stop)
+            columns[OBJECT_QVEL] = nq + np.arange(parts.object_qvel.start, parts.object_qvel.stop)
+            with wp.ScopedDevice(self.device):
+                self._columns = wp.array(columns)
+        with wp.ScopedDevice(self.device):
+            out = wp.empty((self.num_envs, OBS_DIM), dtype=float)
+            wp.launch(kernels.gather_columns, dim=out.shape, inputs=[self.d.qpos, self.d.qvel, self._columns],
+                      outputs=[out])  # fmt: skip
+            return wp.to_torch(out)
+
+    def step_torch(self, ctrl: Any) -> None:
+        """One control step of every world with controls from a float32 torch tensor (N, nu) on the device.
+
+        For a trainer that keeps its networks on the device: nothing goes through the host. The overflow flags
+        are not read here; call :meth:`start_device_steps` before a run of these steps and
+        :meth:`check_overflow` after it.
+        """
+        with wp.ScopedDevice(self.device):
+            wp.copy(self.d.ctrl, wp.from_torch(ctrl.contiguous(), dtype=wp.float32))
+            self._substeps(self.config.n_substeps)
+
+    def start_device_steps(self) -> None:
+        """Clear the overflow flags before a run of :meth:`step_torch` calls (they collect until checked)."""
+        self._ensure_model()
+        self._sync_rows()
+        with wp.ScopedDevice(self.device):
+            self.d.overflow.zero_()
+
+    def check_overflow(self) -> None:
+        """Raise :class:`BufferOverflow` if any world overflowed a buffer since the flags were last cleared."""
+        self._check_overflow()
 
     def get_data(self, index: int) -> mujoco.MjData:
         """A fresh MjData of sub-env ``index``'s own object scene with its state and ``mj_forward`` run on it."""
