@@ -41,11 +41,12 @@ LITE_ENV_KWARGS: dict[str, Any] = {
 #: on (``training_objects``) and its env-step budget (``max_training_env_steps``, per run, every env step the
 #: policy and any pre-trained part of it saw). ``train_split`` is the split of a method's training objects, whose
 #: result gives the table's train column and generalisation gap. ``mujoco``: the engine its reference numbers
-#: come from. ``version`` names the track's definition: changing any value of a track is a new version.
+#: come from. ``version`` names the track's definition: changing any value of a track is a new version (full
+#: v2: its engine moved from mujoco 4.0.1 to 4.1.0, where its references were re-run on env v2).
 TRACKS: dict[str, dict[str, Any]] = {
-    "full": dict(title="full protocol", version=1, episodes=DEFAULT_EPISODES, max_steps=DEFAULT_MAX_STEPS,
+    "full": dict(title="full protocol", version=2, episodes=DEFAULT_EPISODES, max_steps=DEFAULT_MAX_STEPS,
                  env_kwargs=DEFAULT_ENV_KWARGS, tasks=None, ranked_splits=("train", "test", "all"),
-                 train_split="train", training_objects=None, max_training_env_steps=None, mujoco="4.0.1"),
+                 train_split="train", training_objects=None, max_training_env_steps=None, mujoco="4.1.0"),
     "lite": dict(title="Lite", version=1, episodes=DEFAULT_EPISODES, max_steps=DEFAULT_MAX_STEPS,
                  env_kwargs=LITE_ENV_KWARGS, tasks=("rotate",), ranked_splits=("test", "lite"), train_split="lite",
                  training_objects=LITE_TRAIN_OBJECTS, max_training_env_steps=100_000, mujoco="4.1.0"),
