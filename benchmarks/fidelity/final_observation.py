@@ -7,7 +7,8 @@ lines 206-209), ``observation_new`` after the last step; its vector env resets a
 time limit), so that is the *next* episode's first observation (the comment on line 167 says so; ``final_observation``
 is kept for the distance metric only). HER (``rl_modules/her.py`` lines 19-34) reads index T as ``ag_next`` of the
 last transition and as the relabelled goal whenever ``future_t == T``. This script runs that sampler's index logic
-(replay_k = 4, future_p = 0.8, T = 100) and counts the sampled transitions that read index T.
+(replay_k = 4, future_p = 0.8, T = 100) and counts the sampled transitions that read index T. It simulates no physics,
+so no engine enters.
 """
 
 from __future__ import annotations

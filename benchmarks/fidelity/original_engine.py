@@ -245,11 +245,59 @@ def compile_object(xml_path: Path, yaws: int) -> dict[str, Any]:
     return row
 
 
-def worker(root: Path, names: list[str], yaws: int, out: Path) -> None:
-    """Compile every ``manipulate_<name>.xml`` under ``root``; write the rows (JSON) to ``out``."""
+#: gym 0.17.3 ``ManipulateEnv._reset_sim`` (``manipulate.py`` 156-203): position noise per axis, zero-action
+#: steps after placing the object, substeps per step, and the height of the object origin below which it redoes
+#: the reset (``is_on_palm``).
+SETTLE_NOISE, SETTLE_STEPS, SETTLE_SUBSTEPS, ON_PALM_Z = 0.005, 10, 20, 0.04
+#: dexbench's drop rule (centre of mass below this height), applied to the original's state for comparison.
+DROP_HEIGHT = 0.1
+
+
+def settle_object(xml_path: Path, resets: int, seed: int) -> list[list[float]]:
+    """The original's reset on its own XML: per reset (linear speed m/s, angular speed rad/s, dropped, redone).
+
+    Hand at the model's initial pose; the object body at its XML position plus N(0, 5 mm) per axis, turned by a
+    uniform yaw about that origin; the zero action (each actuator's mid-range) for 10 steps of 20 substeps; read
+    the free joint's velocity, whether the centre of mass is below dexbench's drop height, and whether the
+    original would redo the reset (object origin at or below z = 0.04).
+    """
+    import mujoco
+    import numpy as np
+
+    model = mujoco.MjModel.from_xml_path(str(xml_path))
+    data = mujoco.MjData(model)
+    joint = model.joint("object:joint")
+    q0, v0 = int(joint.qposadr[0]), int(joint.dofadr[0])
+    body = model.body("object").id
+    lo, hi = model.actuator_ctrlrange[:, 0], model.actuator_ctrlrange[:, 1]
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(resets):
+        mujoco.mj_resetData(model, data)
+        pos = np.asarray(model.body_pos[body]) + rng.normal(0.0, SETTLE_NOISE, 3)
+        data.qpos[q0 : q0 + 7] = list(pos) + _yaw_quat(float(rng.uniform(-math.pi, math.pi)))
+        data.ctrl[:] = (hi + lo) / 2.0
+        for _ in range(SETTLE_STEPS * SETTLE_SUBSTEPS):
+            mujoco.mj_step(model, data)
+        vel = data.qvel[v0 : v0 + 6]
+        out.append([float(np.linalg.norm(vel[:3])), float(np.linalg.norm(vel[3:])),
+                    float(data.xipos[body, 2] < DROP_HEIGHT), float(data.xpos[body, 2] <= ON_PALM_Z)])  # fmt: skip
+    return out
+
+
+def worker(root: Path, names: list[str], yaws: int, out: Path, settle_resets: int = 0, seed: int = 0) -> None:
+    """Compile every ``manipulate_<name>.xml`` under ``root``; write the rows (JSON) to ``out``.
+
+    ``settle_resets``: also run that many of the original's resets per object (``settle``).
+    """
     import mujoco
 
-    rows = {name: compile_object(root / HAND_XML / f"manipulate_{name}.xml", yaws) for name in names}
+    rows = {}
+    for name in names:
+        xml = root / HAND_XML / f"manipulate_{name}.xml"
+        rows[name] = compile_object(xml, yaws)
+        if settle_resets:
+            rows[name]["settle"] = settle_object(xml, settle_resets, seed)
     out.write_text(json.dumps({"mujoco": mujoco.__version__, "objects": rows}))
 
 
@@ -279,10 +327,51 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--python", help="a mujoco 2.3.7 interpreter (default: make_original_venv.sh's venv)")
     parser.add_argument("--objects", nargs="+", metavar="NAME", help="default: all 114")
     parser.add_argument("--yaws", type=int, default=36, help="spawn yaws for the penetration (0: skip)")
+    parser.add_argument("--settle-resets", type=int, default=0, help="also run this many of the original's resets "
+                        "per object (its settle steps; benchmarks.fidelity.spawn_settle)")  # fmt: skip
+    parser.add_argument("--seed", type=int, default=0, help="seed of the settle resets")
     parser.add_argument("--keep", type=Path, help="lay the original's tree out here and keep it")
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
     parser.add_argument("--worker", nargs=2, metavar=("ROOT", "OUT"), help=argparse.SUPPRESS)
     return parser
+
+
+def run_engine(names: list[str] | None, yaws: int, settle_resets: int = 0, seed: int = 0, *,
+               original: str | None = None, meshes_arg: str | None = None, python: str | None = None,
+               keep: Path | None = None) -> tuple[dict[str, dict], dict[str, Any]]:  # fmt: skip
+    """Lay the original's tree out, compile (and settle) its XMLs in the 2.3.7 venv: per-object rows, and facts.
+
+    ``meshes_arg``: the object mesh folder (default ``$DEXBENCH_ASSET_SOURCE``; ``"none"``: the repository's STLs).
+    """
+    started = time.perf_counter()
+    python = engine_python(python)
+    venv_seconds = time.perf_counter() - started
+    meshes_arg = meshes_arg if meshes_arg is not None else os.environ.get("DEXBENCH_ASSET_SOURCE")
+    meshes = None if not meshes_arg or meshes_arg == "none" else Path(meshes_arg)
+    if meshes is not None and not meshes.is_dir():
+        raise SystemExit(f"--meshes {meshes} is not a folder (pass 'none' to read the meshes from the repository)")
+    repo = OriginalRepo(locate_repo(original))
+    root = keep or Path(tempfile.mkdtemp(prefix="geometry-dex-"))
+    try:
+        objects = materialise(repo, meshes, root, names)
+        out_json = root / "original_engine_rows.json"
+        compile_start = time.perf_counter()
+        subprocess.run([python, str(Path(__file__).resolve()), "--worker", str(root), str(out_json),
+                        "--yaws", str(yaws), "--settle-resets", str(settle_resets), "--seed", str(seed),
+                        "--objects", *sorted(objects)], check=True)  # fmt: skip
+        compile_seconds = time.perf_counter() - compile_start
+        rows = json.loads(out_json.read_text())
+    finally:
+        if keep is None:
+            shutil.rmtree(root, ignore_errors=True)
+    if rows["mujoco"] != ENGINE_VERSION:
+        raise SystemExit(f"{python} runs mujoco {rows['mujoco']}, not {ENGINE_VERSION}")
+    for name, row in rows["objects"].items():
+        objects[name] = {**objects[name], **row}
+    facts = {"engine": {"mujoco": rows["mujoco"], "python": python_version(python)}, "commit": repo.commit,
+             "seconds": {"venv": venv_seconds, "compile": compile_seconds,
+                         "total": time.perf_counter() - started}}  # fmt: skip
+    return objects, facts
 
 
 def main() -> None:
@@ -290,52 +379,29 @@ def main() -> None:
     parser = _parser()
     args = parser.parse_args()
     if args.worker:
-        worker(Path(args.worker[0]), args.objects, args.yaws, Path(args.worker[1]))
+        worker(Path(args.worker[0]), args.objects, args.yaws, Path(args.worker[1]), args.settle_resets, args.seed)
         return
 
     import benchmarks.defaults  # noqa: F401  (asset source default)
     from benchmarks.envelope import mark_start, write_result
 
     mark_start()
-    started = time.perf_counter()
-    python = engine_python(args.python)
-    venv_seconds = time.perf_counter() - started
-    meshes_arg = args.meshes if args.meshes is not None else os.environ.get("DEXBENCH_ASSET_SOURCE")
-    meshes = None if not meshes_arg or meshes_arg == "none" else Path(meshes_arg)
-    if meshes is not None and not meshes.is_dir():
-        parser.error(f"--meshes {meshes} is not a folder (pass 'none' to read the meshes from the repository)")
-    repo = OriginalRepo(locate_repo(args.original))
-    root = args.keep or Path(tempfile.mkdtemp(prefix="geometry-dex-"))
-    try:
-        objects = materialise(repo, meshes, root, args.objects)
-        names = sorted(objects)
-        out_json = root / "original_engine_rows.json"
-        compile_start = time.perf_counter()
-        subprocess.run([python, str(Path(__file__).resolve()), "--worker", str(root), str(out_json),
-                        "--yaws", str(args.yaws), "--objects", *names], check=True)  # fmt: skip
-        compile_seconds = time.perf_counter() - compile_start
-        rows = json.loads(out_json.read_text())
-    finally:
-        if args.keep is None:
-            shutil.rmtree(root, ignore_errors=True)
-    if rows["mujoco"] != ENGINE_VERSION:
-        raise SystemExit(f"{python} runs mujoco {rows['mujoco']}, not {ENGINE_VERSION}")
-    for name, row in rows["objects"].items():
-        objects[name] = {**objects[name], **row}
+    objects, facts = run_engine(args.objects, args.yaws, args.settle_resets, args.seed, original=args.original,
+                                meshes_arg=args.meshes, python=args.python, keep=args.keep)  # fmt: skip
     payload = {
-        "engine": {"mujoco": rows["mujoco"], "python": python_version(python)},
+        "engine": facts["engine"],
         "original": {
             "repository": ORIGINAL_REPOSITORY,
-            "commit": repo.commit,
+            "commit": facts["commit"],
             "xml": f"{HAND_XML}/manipulate_<name>.xml, compiled unchanged",
         },
         "spawn_yaws": args.yaws,
-        "seconds": {"venv": venv_seconds, "compile": compile_seconds, "total": time.perf_counter() - started},
+        "seconds": facts["seconds"],
         "objects": objects,
     }
     path = write_result(args.out, payload)
     print("\n".join(summary(objects)))
-    print(f"wrote {path} in {payload['seconds']['total']:.0f} s (compile {compile_seconds:.0f} s)")
+    print(f"wrote {path} in {facts['seconds']['total']:.0f} s (compile {facts['seconds']['compile']:.0f} s)")
 
 
 def python_version(python: str) -> str:

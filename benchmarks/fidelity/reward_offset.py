@@ -10,7 +10,8 @@ of dexbench's (pessimistic: no signal until the first success). Illustration, me
 Q = 0 on a chain (start at one end, success = being at the other end; two actions; episodes of 50 steps that never
 terminate, bootstrapped through the time limit as both codes do; greedy with random tie-breaks, no other
 exploration), gamma 0.98, step size 0.5, targets clamped to each reward's range; the third variant keeps the
-original's clamp with the {0, 1} reward (every target clamped to 0: the critic cannot learn).
+original's clamp with the {0, 1} reward (every target clamped to 0: the critic cannot learn). A tabular illustration:
+no scene of the original is simulated, so no engine enters.
 """
 
 from __future__ import annotations

@@ -1,58 +1,39 @@
 """Spawn pose, what follows: the object's motion after the 10 zero-action settle steps, original vs dexbench.
 
-Usage: ``python -m benchmarks.fidelity.spawn_settle [--resets 12] [--objects NAME ...] [--per-object]``.
+Usage: ``python -m benchmarks.fidelity.spawn_settle [--resets 12] [--objects NAME ...] [--per-object]
+[--original GEOMETRY_DEX] [--python PY]``.
 
 Original (gym 0.17.3 ``manipulate.py`` lines 156-203): the object body (origin = mesh origin) at (1, 0.87, 0.2) plus
 N(0, 5 mm) noise per axis, a uniform yaw about that origin, then 10 steps of ``n_substeps=20`` with zero action
 (``ctrl`` = the centre of each actuator's range), no penetration check; the reset is redone while the origin ends below
-z = 0.04. It is rebuilt here on mujoco 4 with the same hand (see ``spawn_penetration``). dexbench: ``reset(seed=i)`` of
-``DexRotateEnv`` in ``convex_hull`` mode. Both read the object's speed at the first observation (after the settle
-steps) and whether it has dropped (centre of mass below 0.1 m, dexbench's rule) or would be redone by the original.
+z = 0.04. It runs on the original's engine lineage: each object's own ``manipulate_<name>.xml``, unchanged, on
+mujoco 2.3.7 (``benchmarks.fidelity.original_engine``: its venv and its copy of geometry-dex, ``--original`` or
+``$GEOMETRY_DEX_REPO``). dexbench: ``reset(seed=i)`` of ``DexRotateEnv`` in ``convex_hull`` mode. Both read the
+object's speed at the first observation (after the settle steps) and whether it has dropped (centre of mass below
+0.1 m, dexbench's rule) or would be redone by the original.
 """
 
 from __future__ import annotations
 
 import argparse
-import math
 
-import mujoco
 import numpy as np
 
 import benchmarks.defaults  # noqa: F401  (asset source / cache defaults)
-from benchmarks.fidelity._scene import manifest_objects, mesh_root, original_scene
+from benchmarks.fidelity._scene import manifest_objects
 from dexbench.envs.hand_env import DexRotateEnv
 from dexbench.layout import obs_slice
-from dexbench.rotations import yaw_quat
 
-SETTLE_STEPS = 10
-N_SUBSTEPS = 20
-POSITION_NOISE = 0.005
-ORIGINAL_ON_PALM_Z = 0.04
-DROP_HEIGHT = 0.1
 _LINVEL, _ANGVEL = obs_slice("object_linvel"), obs_slice("object_angvel")
 
 
-def original_resets(entry: dict, resets: int, seed: int) -> np.ndarray:
-    """Per reset: (linear speed m/s, angular speed rad/s, dropped, redone) after the original's settle steps."""
-    model = original_scene(entry, mesh_root())
-    data = mujoco.MjData(model)
-    joint = model.joint("object:joint")
-    q0, v0 = int(joint.qposadr[0]), int(joint.dofadr[0])
-    body = model.body("object").id
-    lo, hi = model.actuator_ctrlrange[:, 0], model.actuator_ctrlrange[:, 1]
-    rng = np.random.default_rng(seed)
-    out = np.empty((resets, 4))
-    for i in range(resets):
-        mujoco.mj_resetData(model, data)
-        pos = np.asarray(model.body("object").pos) + rng.normal(0.0, POSITION_NOISE, 3)
-        data.qpos[q0 : q0 + 7] = np.concatenate([pos, yaw_quat(rng.uniform(-math.pi, math.pi))])
-        data.ctrl[:] = (hi + lo) / 2.0
-        for _ in range(SETTLE_STEPS):
-            mujoco.mj_step(model, data, nstep=N_SUBSTEPS)
-        vel = data.qvel[v0 : v0 + 6]
-        out[i] = (np.linalg.norm(vel[:3]), np.linalg.norm(vel[3:]), data.xipos[body, 2] < DROP_HEIGHT,
-                  data.xpos[body, 2] <= ORIGINAL_ON_PALM_Z)  # fmt: skip
-    return out
+def original_resets(names: list[str], resets: int, seed: int, original: str | None, python: str | None,
+                    ) -> dict[str, np.ndarray]:  # fmt: skip
+    """Per object and reset: (linear speed m/s, angular speed rad/s, dropped, redone) on the original's engine."""
+    from benchmarks.fidelity.original_engine import run_engine
+
+    rows, _ = run_engine(names, yaws=0, settle_resets=resets, seed=seed, original=original, python=python)
+    return {name: np.asarray(rows[name]["settle"]) for name in names}
 
 
 def dexbench_resets(name: str, resets: int) -> np.ndarray:
@@ -99,12 +80,14 @@ def main() -> None:
     parser.add_argument("--resets", type=int, default=12)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--per-object", action="store_true")
+    parser.add_argument("--original", help="geometry-dex clone or git dir (default $GEOMETRY_DEX_REPO)")
+    parser.add_argument("--python", help="a mujoco 2.3.7 interpreter (default: make_original_venv.sh's venv)")
     args = parser.parse_args()
     unknown = sorted(set(args.objects) - set(entries))
     if unknown or args.resets < 1:
         parser.error(f"unknown objects {unknown}" if unknown else "--resets must be >= 1")
-    rows = {n: (original_resets(entries[n], args.resets, args.seed), dexbench_resets(n, args.resets))
-            for n in args.objects}  # fmt: skip
+    original = original_resets(list(args.objects), args.resets, args.seed, args.original, args.python)
+    rows = {n: (original[n], dexbench_resets(n, args.resets)) for n in args.objects}
     if args.per_object:
         for name, (orig, ours) in sorted(rows.items(), key=lambda kv: -np.median(kv[1][0][:, 0])):
             print(f"{name:24s} original {np.median(orig[:, 0]):.3f} m/s (dropped {orig[:, 2].mean():.0%}),"

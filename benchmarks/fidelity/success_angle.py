@@ -6,7 +6,9 @@ Episodes are drawn as both codes draw them (initial yaw and goal yaw uniform in 
 then turns about world z along the shortest path to the goal, ending within ``--residual`` rad of it, and MuJoCo
 itself integrates the free joint's quaternion (a free body, no gravity, no contacts, constant angular velocity): the
 quaternion stays continuous, so an arrival whose unwrapped yaw passes +-pi ends at ``-q_goal``. Both criteria score
-the same final quaternions against the 0.1 rad threshold.
+the same final quaternions against the 0.1 rad threshold. No scene of the original is simulated (a free body without
+contacts, integrated on the installed MuJoCo), so the original's engine does not enter: the two criteria are its
+formulas, copied in ``_original.py``.
 """
 
 from __future__ import annotations
