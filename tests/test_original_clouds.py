@@ -135,3 +135,30 @@ def test_an_encoder_of_other_clouds_is_refused(tmp_path):
             load_encoder_into(model, path, cloud)
     finally:
         env.close()
+
+
+def test_a_geometry_run_on_the_originals_clouds_trains_and_evaluates_on_them(tmp_path):
+    """Pre-train and train on the original's clouds; the policy card carries them into the evaluation."""
+    import json
+
+    from baselines.configs import BUDGETS
+    from baselines.pointnet import EncoderConfig, pretrain
+    from baselines.train import train
+    from dexbench.cli import main
+
+    th.set_num_threads(1)
+    objects = ["cube", "mug"]
+    encoder, _ = pretrain(objects, [], tmp_path / "encoder", EncoderConfig(epochs=1, samples_per_epoch=8,
+                          batch_size=4, num_points=8, eval_samples_per_object=1), collision="convex_hull",
+                          log=lambda _: None)  # fmt: skip
+    config = BUDGETS["smoke"].configs["geometry"].replace(num_envs=2, rollouts_per_cycle=2, total_env_steps=400,
+                                                          num_points=8, hidden=(16,), clouds="original")  # fmt: skip
+    model = train("geometry", tmp_path / "run", objects=objects, config=config, encoder=encoder, progress=False,
+                  log=lambda _: None)  # fmt: skip
+    card = json.loads((tmp_path / "run" / "dexbench_policy.json").read_text())
+    assert card["point_cloud"]["normalization"] == "cloud" and card["point_cloud"]["sampling"] == "vertices"
+    out = tmp_path / "result.json"
+    assert main(["eval", "--policy", str(model), "--objects", "cube", "--episodes", "1", "--max-steps", "3", "--out",
+                 str(out), "--quiet"]) == 0  # fmt: skip
+    result = json.loads(out.read_text())
+    assert result["evaluation"]["point_cloud"] == card["point_cloud"]  # the card's clouds, normalisation included
