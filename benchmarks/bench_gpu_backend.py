@@ -31,7 +31,7 @@ import numpy as np
 import benchmarks.defaults  # noqa: F401  (asset source, cache)
 from benchmarks.envelope import mark_start, write_result
 
-TINY = {"worlds": [4, 8], "steps": 3, "episode": 2, "settle": 1}
+TINY = {"worlds": [4, 8], "steps": 3, "episode": 2, "settle": 3}
 FULL = {"worlds": [1024, 4096, 8192], "steps": 60, "episode": 50, "settle": None}
 
 

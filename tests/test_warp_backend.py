@@ -103,10 +103,9 @@ def test_resets_draw_the_cpu_backends_poses_and_do_not_penetrate(envs) -> None:
         assert np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all()
         assert data.xipos[sim.indices.body, 2] >= cfg.drop_height
         assert np.linalg.norm(data.qpos[sim.indices.qpos][3:]) == pytest.approx(1.0, abs=1e-5)
-        # resting contact: no deeper than the cpu backend's own settled state allows, plus the lift tolerance
-        cpu_depth = stages.penetration_depth(cpu.get_data(w), sim.indices.geoms)
+        # resting contact: the cpu backend's acceptance rule (at most 0.8 of max_penetration after the settle)
         depth = stages.penetration_depth(data, sim.indices.geoms)
-        assert depth <= max(cpu_depth, cfg.max_penetration) + 2e-3, (warp.sub_env_objects[w], depth, cpu_depth)
+        assert depth <= stages.SETTLED_PENETRATION_SHARE * cfg.max_penetration, (warp.sub_env_objects[w], depth)
 
 
 def test_trajectories_agree_with_cpu_from_the_same_states(envs) -> None:
@@ -171,7 +170,7 @@ def test_make_vec_train_split_steps_on_cpu() -> None:
     """``gymnasium.make_vec`` of the Train split with 64 worlds resets and steps on Warp's CPU device."""
     envs = gym.make_vec(
         "DexRotate-Train-v2", num_envs=64, vectorization_mode="vector_entry_point", backend="warp",
-        collision="convex_hull", config={"settle_steps": 1},
+        collision="convex_hull", config={"settle_steps": 3},
     )  # fmt: skip
     try:
         obs, _ = envs.reset(seed=0)

@@ -351,11 +351,29 @@ class WarpBackend:
         return True
 
     def _rested(self, state: dict[str, np.ndarray], rows: np.ndarray) -> np.ndarray:
-        """Which of ``rows`` came to rest: finite state and the object's centre of mass above ``drop_height``."""
-        qpos, qvel = state["qpos"][rows], state["qvel"][rows]
-        finite = np.isfinite(qpos).all(axis=1) & np.isfinite(qvel).all(axis=1)
-        z = qpos[:, next(iter(self._sims.values())).slices.object_qpos.start + 2]
-        return finite & ~(z < self.config.drop_height)
+        """Which of ``rows`` came to rest, by the ``cpu`` backend's rule (``reset_stages.settled``).
+
+        Finite state, the object's centre of mass above ``drop_height``, and the object no deeper in the hand
+        than ``SETTLED_PENETRATION_SHARE`` of ``max_penetration``: each settled world's state on its object's own
+        host model, its contacts from one ``mj_forward`` (the ``cpu`` backend reads its last settle substep's).
+        """
+        rested = np.zeros(len(rows), dtype=bool)
+        for k, row in enumerate(rows.tolist()):
+            sim = self._sims[self._object_of[row]]
+            data = self._scratch.get((0, sim.name))
+            if data is None:
+                data = self._scratch[(0, sim.name)] = mujoco.MjData(sim.model)
+            for field in STATE_FIELDS:
+                value = state[field][row]
+                if field == "time":
+                    data.time = float(value)
+                elif np.size(value):
+                    getattr(data, field)[:] = value
+            if not (np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all()):
+                continue
+            mujoco.mj_forward(sim.model, data)
+            rested[k] = stages.settled(data, sim.indices, self.config)
+        return rested
 
     def write_controls(self, ctrl: np.ndarray, rows: np.ndarray) -> None:
         """Set the controls of the rows in the bool mask ``rows`` (sent to the device with the next step)."""
