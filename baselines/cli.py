@@ -68,8 +68,8 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--threads", type=_int_at_least(1, "--threads"), default=1, help="torch threads on a CPU")
     p.add_argument("--backend", choices=("cpu", "warp"), default="cpu",
-                   help="simulation backend of the training envs (warp: the warp extra; oracle and multi-task "
-                   "collect on its device, the networks on --device)")  # fmt: skip
+                   help="simulation backend of the training envs (warp: the warp extra; collection runs on its "
+                   "device, the networks on --device)")  # fmt: skip
 
 
 def register(subparsers: Any) -> None:

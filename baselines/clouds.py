@@ -74,12 +74,29 @@ class CloudPoser:
             body = th.cat([xyz / radius, body[..., 3:]], dim=-1)
         return body
 
-    def pose(self, body: th.Tensor, quats: np.ndarray) -> th.Tensor:
-        """``body`` clouds rotated by ``quats`` (B, 4): the wrapper's ``rotate_batch`` on the device."""
+    def pose(self, body: th.Tensor, quats: np.ndarray | th.Tensor) -> th.Tensor:
+        """``body`` clouds rotated by ``quats`` (B, 4): the wrapper's ``rotate_batch`` on the device.
+
+        ``quats`` on the host (numpy, float64 arithmetic as the wrapper's) or a tensor on the device (float32 there,
+        for device collection).
+        """
         from dexbench.rotations import quats_to_mats
 
-        rot = th.as_tensor(quats_to_mats(quats), dtype=th.float32, device=self.device)
+        if isinstance(quats, th.Tensor):
+            rot = quats_to_mats_torch(quats.to(th.float32))
+        else:
+            rot = th.as_tensor(quats_to_mats(quats), dtype=th.float32, device=self.device)
         parts = [body[..., :3] @ rot.transpose(1, 2)]
         if self.width == 6:
             parts.append(body[..., 3:] @ rot.transpose(1, 2))
         return th.cat(parts, dim=-1)
+
+
+def quats_to_mats_torch(quats: th.Tensor) -> th.Tensor:
+    """Rotation matrices (B, 3, 3) of quaternions (B, 4) (w, x, y, z; normalised here), on their device."""
+    q = quats / quats.norm(dim=-1, keepdim=True)
+    w, x, y, z = q.unbind(-1)
+    rows = [th.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+            th.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+            th.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)]  # fmt: skip
+    return th.stack(rows, dim=-2)

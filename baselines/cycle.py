@@ -104,8 +104,6 @@ class CycleTrainer:
         venv = warp_vector_env(self.env)
         if venv is None:
             raise ValueError("collection on the device needs a training env on the warp backend")
-        if self.poser is not None:
-            raise ValueError("the geometry variant collects through the vector env (its clouds are made there)")
         self.device_episodes = DeviceEpisodes(self, venv, self.seed)
 
     # ------------------------------------------------------------------------------------------ acting

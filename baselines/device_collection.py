@@ -11,7 +11,9 @@ backend), the whole episode once at its end (for the replay buffers), and the ov
 The exploration rule is the trainer's (``CycleTrainer.explore``: Gaussian noise of std ``action_noise``,
 clipped, each action replaced by a uniform one with probability ``random_eps``), drawn from a torch generator on
 the device, so a device run is not the host run's bit for bit (neither is the ``warp`` backend's physics).
-Point clouds are not made on the device: the geometry variant collects through the vector env.
+The geometry variant's clouds are made on the device too, by the trainer's cloud poser (the run's cloud settings:
+points drawn from each object's point set, posed by the achieved and the desired goal), so its draws are not the
+vector env's point-cloud wrapper's (which only serves the reset observation here).
 """
 
 from __future__ import annotations
@@ -87,9 +89,15 @@ class DeviceEpisodes:
         act_buf = th.empty((n, horizon, self.ctrl_center.shape[0]), dtype=th.float32, device=self.device)
         observation = first["observation"]
         quat = observe_quat_slice()
+        poser = self.trainer.poser
+        rows = th.as_tensor(self.trainer.env_objects, device=self.device)
         for t in range(horizon):
             obs_buf[:, t] = observation
             obs = {"observation": observation, "achieved_goal": observation[:, quat], "desired_goal": goal}
+            if poser is not None:  # the geometry variant: its clouds, drawn and posed on the device
+                body = poser.draw(rows)
+                obs["point_cloud"] = poser.pose(body, obs["achieved_goal"])
+                obs["goal_point_cloud"] = poser.pose(body, goal)
             action = self.explore(obs)
             act_buf[:, t] = action
             backend.step_torch(self.ctrl_center + action * self.ctrl_half)

@@ -303,9 +303,9 @@ def train(
     """Train ``variant`` on ``objects`` of ``task`` with the cycle scheme; returns ``run_dir/model.zip``.
 
     ``threads``: torch threads on a CPU device (1 by default: the vector env's batch threads use the others).
-    ``backend``: the training envs' simulation backend. On ``warp`` the oracle and multi-task variants collect on
-    the device (:mod:`baselines.device_collection`: actor, noise and controls there, the episode to the host once
-    at its end); the geometry variant collects through the vector env. Evaluation runs on ``cpu`` either way.
+    ``backend``: the training envs' simulation backend. On ``warp`` every variant collects on the device
+    (:mod:`baselines.device_collection`: actor, noise, controls and the geometry variant's clouds there, the
+    episode to the host once at its end). Evaluation runs on ``cpu`` either way.
     """
     import torch
 
@@ -332,7 +332,7 @@ def train(
         reward = reward_function(objects, config.collision, env_kwargs, task)
         trainer = CycleTrainer(model, env, objects, config, reward, seed=seed, poser=poser,
                                horizon=episode_steps(env_kwargs, task))  # fmt: skip
-        if backend == "warp" and variant != "geometry":
+        if backend == "warp":
             trainer.collect_on_device()
         resumed = stored is not None and _resume(run_dir, trainer, log)
         run_dir.mkdir(parents=True, exist_ok=True)

@@ -184,22 +184,26 @@ def test_make_vec_train_split_steps_on_cpu() -> None:
 
 
 # ------------------------------------------------------------------------------- training on the device
-def _trainer(backend: str, noise: bool):
-    """A smoke multi-task trainer on 2 objects (episodes of 4 steps), its envs on ``backend``."""
+def _trainer(backend: str, noise: bool, variant: str = "multitask"):
+    """A smoke trainer of ``variant`` on 2 objects (episodes of 4 steps), its envs on ``backend``."""
     th = pytest.importorskip("torch")
+    from baselines.clouds import CloudPoser, run_settings
     from baselines.configs import BUDGETS
     from baselines.cycle import CycleTrainer
     from baselines.train import make_model, make_vec_env, reward_function
 
     th.manual_seed(0)
-    config = BUDGETS["smoke"].configs["multitask"].replace(num_envs=2, rollouts_per_cycle=2, total_env_steps=16)
+    config = BUDGETS["smoke"].configs[variant].replace(num_envs=2, rollouts_per_cycle=2, total_env_steps=16,
+                                                       num_points=8)  # fmt: skip
     if not noise:
         config = config.replace(action_noise=0.0, random_eps=0.0)
     objects, kwargs = ["cube", "apple"], {"max_episode_steps": 4, "config": {"settle_steps": 2}}
-    env = make_vec_env("multitask", objects, config, 0, env_kwargs=kwargs, backend=backend)
-    model = make_model("multitask", env, config, seed=0)
+    cloud = run_settings(config)
+    env = make_vec_env(variant, objects, config, 0, cloud=cloud, env_kwargs=kwargs, backend=backend)
+    model = make_model(variant, env, config, seed=0, cloud=cloud)
     reward = reward_function(objects, config.collision, kwargs)
-    trainer = CycleTrainer(model, env, objects, config, reward, seed=0, horizon=4)
+    poser = CloudPoser(objects, cloud, config.collision, th.device("cpu")) if variant == "geometry" else None
+    trainer = CycleTrainer(model, env, objects, config, reward, seed=0, poser=poser, horizon=4)
     return trainer, env
 
 
@@ -239,3 +243,19 @@ def test_training_cycles_collect_on_the_device() -> None:
             cpu.collect_on_device()
     finally:
         cpu_env.close()
+
+
+def test_the_geometry_variant_collects_on_the_device_with_its_clouds() -> None:
+    """The geometry variant's clouds are drawn and posed on the device; a cycle collects and trains."""
+    trainer, env = _trainer("warp", noise=True, variant="geometry")
+    try:
+        trainer.collect_on_device()
+        episodes, success = trainer._one_pass()
+        assert episodes["obs"].shape == (2, 5, OBS_DIM) and episodes["actions"].shape == (2, 4, 20)
+        assert np.isfinite(episodes["actions"]).all() and np.abs(episodes["actions"]).max() <= 1.0
+        assert success.shape == (2,)
+        trainer.run(8)
+        assert trainer.env_steps == 8
+    finally:
+        env.close()
+
