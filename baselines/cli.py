@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from baselines.configs import BUDGETS, CLEAN_CHANGES, LITE_ENCODER, encoder_overrides
+from baselines.configs import BUDGETS, CLEAN_CHANGES, CLOUD_KINDS, LITE_ENCODER, encoder_overrides
 from dexbench_assets import COLLISION_MODES as COLLISIONS
 
 VARIANT_HELP = {"oracle": "single-object DDPG+HER oracle", "multitask": "vanilla multi-task DDPG+HER",
@@ -135,7 +135,7 @@ def _add_encoder_parser(sub: Any) -> None:
     enc.add_argument("--worker-streams", type=_int_at_least(0, "--worker-streams"), help="replay the original's "
                      "DataLoader workers: each epoch restarts this many identical draw streams (the original: 4; "
                      "default 0, one stream)")  # fmt: skip
-    enc.add_argument("--clouds", choices=("surface", "original"), help="clouds to pre-train on (default: the "
+    enc.add_argument("--clouds", choices=CLOUD_KINDS, help="clouds to pre-train on (default: the "
                      "budget's; with --clean, surface)")  # fmt: skip
     enc.add_argument("--threads", type=_int_at_least(1, "--threads"), default=2)
     enc.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto")

@@ -18,13 +18,8 @@ from typing import Any
 import numpy as np
 import torch as th
 
+from baselines.configs import CLOUD_KINDS
 from dexbench.wrappers.point_cloud import PointCloudSettings
-
-#: Cloud kinds of a training run (``TrainConfig.clouds``): ``surface`` (the wrapper's defaults: area-weighted
-#: surface points with face normals, one normalisation per object) or ``original`` (the original code's,
-#: ``wrappers.py:38-55``: MuJoCo's mesh vertices drawn uniformly, the original engine's vertex normals, each
-#: cloud normalised on its own).
-CLOUD_KINDS: tuple[str, ...] = ("surface", "original")
 
 
 def make_settings(num_points: int, kind: str = "surface") -> PointCloudSettings:

@@ -18,6 +18,11 @@ from typing import Any
 from dexbench.eval.protocol import TRACKS
 
 VARIANTS = ("oracle", "multitask", "geometry")
+#: Cloud kinds of a training run (``TrainConfig.clouds``; ``baselines.clouds.make_settings``): ``surface`` (the
+#: wrapper's defaults: area-weighted surface points with face normals, one normalisation per object) or
+#: ``original`` (the original code's, ``wrappers.py:38-55``: MuJoCo's mesh vertices drawn uniformly, the original
+#: engine's vertex normals, each cloud normalised on its own).
+CLOUD_KINDS: tuple[str, ...] = ("surface", "original")
 DEVICES = ("auto", "cpu", "cuda")
 
 
@@ -47,7 +52,7 @@ class TrainConfig:
             trained; the actor maximises their mean); 1 is the clean variant.
         encoder_bn_train: the frozen PointNet's batch norm in train mode during updates (the original's quirk).
         num_points: points per cloud (geometry variant).
-        clouds: the clouds' kind (``baselines.clouds.CLOUD_KINDS``): ``surface`` (dexbench's: area-weighted
+        clouds: the clouds' kind (:data:`CLOUD_KINDS`): ``surface`` (dexbench's: area-weighted
             surface points, one normalisation per object) or ``original`` (the original code's: mesh vertices
             with the original engine's normals, each cloud normalised on its own, independent draws for a
             transition's two states); recorded in the policy card, so evaluation draws the same clouds.
@@ -141,8 +146,8 @@ class TrainConfig:
                              f"({self.num_envs})")  # fmt: skip
         if not self.replay_ratio > 0:
             raise ValueError(f"replay_ratio must be > 0, got {self.replay_ratio}")
-        if self.clouds not in ("surface", "original"):
-            raise ValueError(f"clouds must be 'surface' or 'original', got {self.clouds!r}")
+        if self.clouds not in CLOUD_KINDS:
+            raise ValueError(f"clouds must be one of {CLOUD_KINDS}, got {self.clouds!r}")
         if self.device not in DEVICES:
             raise ValueError(f"device must be one of {DEVICES}, got {self.device!r}")
 

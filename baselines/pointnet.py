@@ -104,15 +104,15 @@ class EncoderConfig:
     steps it before each epoch, as ``train_pointnet.py:171-172`` does, so the first halving comes at epoch index 4
     (off: after each epoch, PyTorch's documented order, first halving at index 5). The jitter is added to
     training samples only (``data_aug``, ``train_pointnet.py:131-136``). ``clouds``: ``surface`` or
-    ``original`` (``baselines.clouds.CLOUD_KINDS``: the original draws mesh vertices, its engine's normals and
-    normalises each cloud on its own, ``train_pointnet.py:59-79``).
+    ``original`` (``baselines.configs.CLOUD_KINDS``: the original draws mesh vertices, its engine's normals and
+    normalises each cloud on its own, ``train_pointnet.py:62-80``).
 
     ``worker_streams``: 0 draws every sample's points, rotations and jitter from one stream over the whole run.
     ``W > 0`` replays the original's ``W`` DataLoader workers on torch 1.7.1: each worker process starts every
     epoch from the same copy of the dataset's ``RandomState`` and of NumPy's global state (which
     ``R.random()`` reads), so batch ``b`` is drawn by worker ``b % W`` from a stream that restarts each epoch and
     is the same in every worker. With the original's 4 workers and 100,000 samples per epoch that is about 25,000
-    distinct rotation pairs over a 3M-sample run (the original: ``workers=4``, ``arguments_pointnet.py``).
+    distinct rotation pairs over a 3M-sample run (the original: ``--workers 4``, ``arguments_pointnet.py:20``).
     """
 
     alpha: float = 0.459
