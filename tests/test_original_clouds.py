@@ -60,7 +60,7 @@ def test_batched_clouds_equal_the_single_wrappers_and_object_draws_can_be_shared
     obs, _ = vec.reset(seed=5)
     single = PointCloudObservation(DexRotateEnv("cube", collision="convex_hull"), ORIGINAL)
     one, _ = single.reset(seed=5)
-    np.testing.assert_allclose(obs["point_cloud"][0], one["point_cloud"], atol=1e-6)
+    assert obs["point_cloud"][0].tobytes() == one["point_cloud"].tobytes()  # bit for bit, as with per-object
     assert not np.array_equal(obs["point_cloud"][0], obs["point_cloud"][1])  # own streams by default
     vec.close()
 
