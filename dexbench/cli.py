@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING
 
 from dexbench._version import __version__
 from dexbench.eval.card import OBSERVATIONS
-from dexbench.eval.protocol import DEFAULT_ENV_KWARGS, DEFAULT_EPISODES, DEFAULT_MAX_STEPS, DEFAULT_TRACK, TRACKS
+from dexbench.eval.protocol import DEFAULT_EPISODES, DEFAULT_MAX_STEPS, DEFAULT_TRACK, TRACKS
 from dexbench.eval.workers import DEFAULT_STEP_TIMEOUT, LOAD_TIMEOUT_FACTOR
 from dexbench.objects import SPLITS
 from dexbench.tasks import DEFAULT_TASK, TASKS
@@ -240,9 +240,10 @@ def _add_eval_parser(sub: argparse._SubParsersAction) -> None:
     ev.add_argument("--task", choices=list(TASKS), help=f"task family (default: the policy card's, else "
                     f"{DEFAULT_TASK}); a card that states its task is evaluated on that task only")  # fmt: skip
     _add_selection(ev, default_split="test", collision=None)
-    ev.add_argument("--track", choices=list(TRACKS), default=DEFAULT_TRACK,
-                    help=f"leaderboard track (default {DEFAULT_TRACK}): its episodes, steps and env settings are "
-                    "the defaults, and the runs' declared training must fit its rules")  # fmt: skip
+    ev.add_argument("--track", choices=list(TRACKS), default=None,
+                    help="leaderboard track: its episodes, steps and env settings are the defaults, and the runs' "
+                    "declared training must fit its rules (default: the track whose env settings the evaluation "
+                    f"uses, e.g. hull for a convex-hull policy card, else {DEFAULT_TRACK})")  # fmt: skip
     ev.add_argument("--episodes", type=positive_int, help=f"episodes per object and run (protocol: {DEFAULT_EPISODES})")
     ev.add_argument("--max-steps", type=positive_int, help=f"steps per episode (protocol: {DEFAULT_MAX_STEPS})")
     ev.add_argument("--observation", choices=OBSERVATIONS,
@@ -266,8 +267,8 @@ def _add_eval_parser(sub: argparse._SubParsersAction) -> None:
     ev.add_argument("--command-line", help=argparse.SUPPRESS)
     ev.add_argument("--quiet", action="store_true", help="no progress bar")
     ev.set_defaults(func=_cmd_eval)
-    ev.epilog = (f"Ranked leaderboard entries use their track's settings: full {DEFAULT_ENV_KWARGS}; lite "
-                 f"{TRACKS['lite']['env_kwargs']}.")  # fmt: skip
+    ev.epilog = ("Ranked leaderboard entries use their track's settings: "
+                 + "; ".join(f"{name} {spec['env_kwargs']}" for name, spec in TRACKS.items()) + ".")  # fmt: skip
 
 
 # ------------------------------------------------------------------------------------- leaderboard

@@ -183,7 +183,7 @@ def test_eval_and_validate_print_the_track_and_why_unranked(home, tmp_path, caps
     """`eval` and `leaderboard validate` name the result's track, and why it is unranked."""
     out = tmp_path / "r.json"
     assert main(["eval", "--policy", "zero", "--objects", "cube", "--collision", "convex_hull", "--episodes", "1",
-                 "--out", str(out), "--quiet"]) == 0  # fmt: skip
+                 "--track", "full", "--out", str(out), "--quiet"]) == 0  # fmt: skip
     err = capsys.readouterr().err
     assert "preparing" not in err
     assert "track full (DexRotate v" in err and "unranked: split=custom" in err
@@ -192,3 +192,17 @@ def test_eval_and_validate_print_the_track_and_why_unranked(home, tmp_path, caps
     assert main(["leaderboard", "validate", str(out)]) == 0
     line = capsys.readouterr().out
     assert line.startswith(f"{out}: valid; track full (DexRotate v") and "collision=convex_hull (the full" in line
+
+
+def test_eval_without_track_lands_in_the_track_it_was_run_on(home, tmp_path, capsys):
+    """Without ``--track``, convex-hull settings (the original's geometry) land in the hull track, not unranked."""
+    from dexbench.eval.protocol import HULL_ENV_KWARGS, LITE_ENV_KWARGS, track_for
+
+    out = tmp_path / "r.json"
+    assert main(["eval", "--policy", "zero", "--objects", "cube", "--collision", "convex_hull", "--episodes", "1",
+                 "--out", str(out), "--quiet"]) == 0  # fmt: skip
+    err = capsys.readouterr().err
+    assert "track hull (DexRotate v" in err and "collision" not in err.split("unranked:")[-1]
+    assert json.loads(out.read_text())["track"] == "hull"
+    assert track_for(HULL_ENV_KWARGS, "rotate") == "hull" and track_for({"collision": "coacd"}, "rotate") == "full"
+    assert track_for(LITE_ENV_KWARGS, "rotate") == "lite" and track_for(LITE_ENV_KWARGS, "reorient") == "full"

@@ -159,7 +159,8 @@ def test_one_table_per_task_and_track(tmp_path, root, per_object, monkeypatch):
     rotate_part, reorient_part = table.split(f"## {table_title('reorient', 'full')}")
     assert "| 1 | zero |" in rotate_part and "`zero--test.json`" in rotate_part
     assert "| 1 | zero |" in reorient_part and "`zero--reorient-test.json`" in reorient_part
-    assert "No entries yet for the rotate task on the full" not in table and "reorient task" not in table
+    assert "No entries yet for the rotate task on the full" not in table
+    assert "No entries yet for the reorient task on the full" not in table
 
 
 def test_committed_entries_build(capsys):
@@ -172,7 +173,7 @@ def test_committed_entries_build(capsys):
     root = Path(__file__).resolve().parents[1] / "leaderboard"
     assert main(["leaderboard", "build", "--root", str(root)]) == 0
     table = capsys.readouterr().out
-    rotate_part, reorient_part = table.split("## DexReorient")
+    rotate_part, reorient_part = table.split("## DexReorient", 1)
     assert "No entries yet for the reorient task" in reorient_part
     current = dexbench.get_task("rotate").version
     for path in sorted((root / "entries").glob("*.json")):

@@ -29,7 +29,7 @@ from dexbench.eval.harness import EvalSettings
 from dexbench.eval.outputs import check_out_path, is_stdout, write_output
 from dexbench.eval.policy import load_policy_factory, model_sha256, policy_files, resolve_policy_spec
 from dexbench.eval.progress import progress_path
-from dexbench.eval.protocol import DEFAULT_TRACK, TRACKS, episode_seeds, track_offers, training_issues
+from dexbench.eval.protocol import DEFAULT_TRACK, TRACKS, episode_seeds, track_for, track_offers, training_issues
 from dexbench.eval.results import MethodInfo, RunRecord, build_result
 from dexbench.eval.validation import ResultValidationError, validate_result
 from dexbench.objects import SPLITS
@@ -109,7 +109,23 @@ def _track_settings(track: str) -> EvalSettings:
 
 
 def _settings(args: argparse.Namespace, card: PolicyCard | None) -> EvalSettings:
-    track, task = getattr(args, "track", DEFAULT_TRACK), _task(args, card)
+    """The evaluation's settings: the flags, else the policy card, else the track's.
+
+    Without ``--track``, the track is the one whose env settings the evaluation ends up with
+    (:func:`~dexbench.eval.protocol.track_for`), else the default; ``args.track`` is set to it.
+    """
+    if getattr(args, "track", None) is None:
+        args.track = DEFAULT_TRACK
+        settings = _track_settings_for(args, card)
+        inferred = track_for({"collision": settings.collision, **settings.env_kwargs}, settings.task)
+        if inferred != DEFAULT_TRACK:
+            args.track = inferred
+        return _track_settings_for(args, card)
+    return _track_settings_for(args, card)
+
+
+def _track_settings_for(args: argparse.Namespace, card: PolicyCard | None) -> EvalSettings:
+    track, task = args.track, _task(args, card)
     if not track_offers(track, task):
         offered = ", ".join(TRACKS[track]["tasks"])
         raise ValueError(f"--track {track} ranks the {offered} task only; evaluate task {task!r} on another track")
@@ -319,8 +335,13 @@ def prepare_request(args: argparse.Namespace, objects: tuple[str, ...]) -> EvalR
     args.policy = [resolve_policy_spec(spec) for spec in args.policy]
     cards = _cards(list(args.policy))
     method = _method(args, cards)
+    explicit = getattr(args, "track", None) is not None
     settings, runs = _settings(args, cards[0]), _runs(args, cards)
-    track = getattr(args, "track", DEFAULT_TRACK)
+    if not explicit and training_issues(args.track, method.training_objects,
+                                        [run.training_env_steps for run in runs]):  # fmt: skip
+        args.track = DEFAULT_TRACK  # inferred from the settings, but the training breaks its rules: unranked there
+        settings = _settings(args, cards[0])
+    track = args.track
     check_track(track, method, runs)
     inputs = _inputs(list(args.policy))
     progress = None if is_stdout(out) else progress_path(out)

@@ -36,6 +36,9 @@ BOOTSTRAP: dict[str, Any] = PROTOCOLS[PROTOCOL_VERSION]["bootstrap"]
 LITE_ENV_KWARGS: dict[str, Any] = {
     "collision": "convex_hull", "config": {"init_yaw_range": [0.0, 0.0], "goal_yaw_range": [0.3, 0.5]},
 }  # fmt: skip
+#: The original's geometry (every object one mesh geom, which MuJoCo collides by its convex hull), on which the
+#: paper's numbers were measured: the full protocol's episodes and steps on it are the ``hull`` track.
+HULL_ENV_KWARGS: dict[str, Any] = {"collision": "convex_hull"}
 #: Leaderboard tracks by name: what each one ranks (its episodes per object, steps and env settings, the task
 #: families and splits it ranks) and, where it has them, its training rules: the objects a ranked run may train
 #: on (``training_objects``) and its env-step budget (``max_training_env_steps``, per run, every env step the
@@ -47,6 +50,10 @@ TRACKS: dict[str, dict[str, Any]] = {
     "full": dict(title="full protocol", version=2, episodes=DEFAULT_EPISODES, max_steps=DEFAULT_MAX_STEPS,
                  env_kwargs=DEFAULT_ENV_KWARGS, tasks=None, ranked_splits=("train", "test", "all"),
                  train_split="train", training_objects=None, max_training_env_steps=None, mujoco="4.1.0"),
+    "hull": dict(title="original geometry (convex hull)", version=1, episodes=DEFAULT_EPISODES,
+                 max_steps=DEFAULT_MAX_STEPS, env_kwargs=HULL_ENV_KWARGS, tasks=None,
+                 ranked_splits=("train", "test", "all"), train_split="train", training_objects=None,
+                 max_training_env_steps=None, mujoco="4.1.0"),
     "lite": dict(title="Lite", version=1, episodes=DEFAULT_EPISODES, max_steps=DEFAULT_MAX_STEPS,
                  env_kwargs=LITE_ENV_KWARGS, tasks=("rotate",), ranked_splits=("test", "lite"), train_split="lite",
                  training_objects=LITE_TRAIN_OBJECTS, max_training_env_steps=100_000, mujoco="4.1.0"),
@@ -83,6 +90,18 @@ def track_offers(track: str, family: str) -> bool:
     """Whether ``track`` has a table for task ``family``."""
     tasks = TRACKS[track]["tasks"]
     return tasks is None or family in tasks
+
+
+def track_for(env_kwargs: dict[str, Any], family: str) -> str:
+    """The track whose env settings are exactly ``env_kwargs`` (collision included) and that ranks ``family``.
+
+    ``dexbench eval`` without ``--track`` puts a result in the track it was run on: a policy card of the
+    original's geometry lands in ``hull``, not unranked in ``full``. Settings of no track: :data:`DEFAULT_TRACK`.
+    """
+    for name, spec in TRACKS.items():
+        if spec["env_kwargs"] == env_kwargs and track_offers(name, family):
+            return name
+    return DEFAULT_TRACK
 
 
 def training_issues(track: str, training_objects: str | list[str], env_steps: list[int]) -> list[str]:
