@@ -100,7 +100,9 @@ step "dexbench eval --policy random on $OBJ (one episode)" 0 \
   "[r['object'] for r in load('r.json')['results']] == ['$OBJ'] and '\"collision\": \"$COL\"' in json.dumps(load('r.json')) and 0 <= load('r.json')['aggregates']['final_success']['mean']['estimate'] <= 1 and 'r.json:' in out + err" -- \
   dexbench eval --policy random --objects "$OBJ" --collision "$COL" --episodes 1 --quiet --out r.json
 
-step "dexbench leaderboard validate r.json" 0 "out.startswith('r.json: valid; track ')" -- dexbench leaderboard validate r.json
+# Without --track the result lands on the track of its settings: convex_hull's is hull, CoACD's the full track.
+TRACK=$([ "$COL" = convex_hull ] && echo hull || echo full)
+step "dexbench leaderboard validate r.json" 0 "out.startswith('r.json: valid; track $TRACK')" -- dexbench leaderboard validate r.json
 
 step "dexbench leaderboard build outside a checkout: an error, not an empty table" 2 \
   "'--root' in err and 'Traceback' not in err and '|' not in out" -- dexbench leaderboard build

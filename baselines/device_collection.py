@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 import torch as th
 
+from dexbench.layout import OBS_LAYOUT
 from dexbench.vector import observe
 
 
@@ -56,9 +57,9 @@ class DeviceEpisodes:
                              "device (--device, and DEXBENCH_WARP_DEVICE or warp_options(device=...))")  # fmt: skip
         self.generator = th.Generator(device=self.device)
         self.generator.manual_seed(int(seed) + 2)
-        sims = list(venv._sims.values()) if venv._sims else [venv._sim(venv.sub_env_objects[0])]
-        self.ctrl_center = th.as_tensor(sims[0].ctrl_center, dtype=th.float32, device=self.device)
-        self.ctrl_half = th.as_tensor(sims[0].ctrl_half, dtype=th.float32, device=self.device)
+        hand = venv._sim(venv.sub_env_objects[0])  # every scene has the same hand (the vector env checks it)
+        self.ctrl_center = th.as_tensor(hand.ctrl_center, dtype=th.float32, device=self.device)
+        self.ctrl_half = th.as_tensor(hand.ctrl_half, dtype=th.float32, device=self.device)
         self.started = False
 
     def explore(self, obs: dict[str, th.Tensor]) -> th.Tensor:
@@ -88,7 +89,7 @@ class DeviceEpisodes:
         obs_buf = th.empty((n, horizon + 1, first["observation"].shape[1]), dtype=th.float32, device=self.device)
         act_buf = th.empty((n, horizon, self.ctrl_center.shape[0]), dtype=th.float32, device=self.device)
         observation = first["observation"]
-        quat = observe_quat_slice()
+        quat = OBS_LAYOUT.object_quat.slice
         poser = self.trainer.poser
         rows = th.as_tensor(self.trainer.env_objects, device=self.device)
         for t in range(horizon):
@@ -112,9 +113,3 @@ class DeviceEpisodes:
         episodes = {"obs": observations, "ag": ag, "g": g, "actions": act_buf.cpu().numpy()}
         return episodes, np.asarray(success, dtype=bool)
 
-
-def observe_quat_slice() -> slice:
-    """Where the object quaternion (the achieved goal) sits in ``observation``."""
-    from dexbench.layout import OBS_LAYOUT
-
-    return OBS_LAYOUT.object_quat.slice

@@ -161,6 +161,7 @@ def test_one_table_per_task_and_track(tmp_path, root, per_object, monkeypatch):
     assert "| 1 | zero |" in reorient_part and "`zero--reorient-test.json`" in reorient_part
     assert "No entries yet for the rotate task on the full" not in table
     assert "No entries yet for the reorient task on the full" not in table
+    assert "No entries yet for the reorient task on the hull track." in table  # a track without entries says so
 
 
 def test_committed_entries_build(capsys):

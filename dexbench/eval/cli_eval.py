@@ -111,16 +111,18 @@ def _track_settings(track: str) -> EvalSettings:
 def _settings(args: argparse.Namespace, card: PolicyCard | None) -> EvalSettings:
     """The evaluation's settings: the flags, else the policy card, else the track's.
 
-    Without ``--track``, the track is the one whose env settings the evaluation ends up with
-    (:func:`~dexbench.eval.protocol.track_for`), else the default; ``args.track`` is set to it.
+    Without ``--track``, ``args.track`` becomes the track whose env settings the evaluation ends up with
+    (:func:`~dexbench.eval.protocol.track_for`), else the default (the settings are recomputed only when another
+    track is chosen: its episodes and steps are then the defaults).
     """
-    if getattr(args, "track", None) is None:
-        args.track = DEFAULT_TRACK
-        settings = _track_settings_for(args, card)
-        inferred = track_for({"collision": settings.collision, **settings.env_kwargs}, settings.task)
-        if inferred != DEFAULT_TRACK:
-            args.track = inferred
+    if getattr(args, "track", None) is not None:
         return _track_settings_for(args, card)
+    args.track = DEFAULT_TRACK
+    settings = _track_settings_for(args, card)
+    inferred = track_for({"collision": settings.collision, **settings.env_kwargs}, settings.task)
+    if inferred == DEFAULT_TRACK:
+        return settings
+    args.track = inferred
     return _track_settings_for(args, card)
 
 

@@ -90,8 +90,9 @@ class BatchedPointCloudObservation(VectorWrapper):
         seeds = seeds_of(seed, self.num_envs)
         obs, infos = self.env.reset(seed=seed, options=options)
         if self.shared_object_draws:
-            names = list(self.env.unwrapped.sub_env_objects)
-            seeds = [seeds[names.index(name)] for name in names]
+            names = self.env.unwrapped.sub_env_objects
+            first = {name: i for i, name in reversed(list(enumerate(names)))}  # each object's first sub-env
+            seeds = [seeds[first[name]] for name in names]
         for i, s in enumerate(seeds):
             if mask[i] and s is not None:
                 self._rngs[i] = draw_rng(s)

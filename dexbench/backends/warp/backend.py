@@ -363,12 +363,7 @@ class WarpBackend:
             data = self._scratch.get((0, sim.name))
             if data is None:
                 data = self._scratch[(0, sim.name)] = mujoco.MjData(sim.model)
-            for field in STATE_FIELDS:
-                value = state[field][row]
-                if field == "time":
-                    data.time = float(value)
-                elif np.size(value):
-                    getattr(data, field)[:] = value
+            _load_row(data, state, row)
             if not (np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all()):
                 continue
             mujoco.mj_forward(sim.model, data)
@@ -451,12 +446,7 @@ class WarpBackend:
         """A fresh MjData of sub-env ``index``'s own object scene with its state and ``mj_forward`` run on it."""
         sim = self._sims[self._object_of[int(index)]]
         data = mujoco.MjData(sim.model)
-        for field in STATE_FIELDS:
-            value = getattr(self.d, field).numpy()[int(index)]
-            if field == "time":
-                data.time = float(value)
-            elif np.size(value):
-                getattr(data, field)[:] = value
+        _load_row(data, self._host_state(), int(index))
         mujoco.mj_forward(sim.model, data)
         return data
 
@@ -499,3 +489,13 @@ def _expand(rows: np.ndarray, ndim: int) -> np.ndarray:
 
 def _round_up(value: int, multiple: int) -> int:
     return -(-int(value) // multiple) * multiple
+
+
+def _load_row(data: mujoco.MjData, state: dict[str, np.ndarray], row: int) -> None:
+    """Put world ``row``'s state (host arrays of :data:`STATE_FIELDS`) into a host ``MjData`` of its object."""
+    for field in STATE_FIELDS:
+        value = state[field][row]
+        if field == "time":
+            data.time = float(value)
+        elif np.size(value):
+            getattr(data, field)[:] = value
