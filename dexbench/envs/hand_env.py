@@ -207,7 +207,7 @@ class DexHandEnv(gym.Env):
                 break
         else:
             raise reset_error(self.object_name, self._sim, cfg)
-        self._goal = self.task.sample_goal(self.np_random, cfg)
+        self._goal = self.task.sample_goal(self.np_random, cfg, self._start_quat)
         stages.finish(self.model, self.data, self._sim.indices, self._goal, self._sim.marker_pos)
         obs = self._get_obs()
         self._reset_done = True
@@ -233,6 +233,7 @@ class DexHandEnv(gym.Env):
         """One attempt: the task's draws, reset data, place + lift, settle, accept (see the reset stages)."""
         m, d, cfg, sim = self.model, self.data, self.config, self._sim
         sample = self.task.sample_pose(self.np_random, cfg, sim.spawn)
+        self._start_quat = sample.quat
         mujoco.mj_resetData(m, d)
         if not stages.place_object(m, d, sim.indices, sample, cfg):
             return False

@@ -9,7 +9,7 @@ One reset (``DexHandEnv.reset``) is, for the env's task family ``task``::
             settle(model, data, ctrl_center, config)              # zero action, settle_steps control steps
             if settled(data, indices, config):                    # finite, not dropped, not penetrating
                 break
-    goal = task.sample_goal(rng, config)                         # the task's goal draws
+    goal = task.sample_goal(rng, config, sample.quat)            # the task's goal draws
     finish(model, data, indices, goal, marker_pos)                # goal marker, mj_forward
 
 The RNG draw order on the env's ``np_random`` is the task's (part of its env version's contract; each task

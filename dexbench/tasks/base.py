@@ -200,8 +200,9 @@ class AttemptSample:
 
 #: ``sample_pose(rng, config, frame) -> AttemptSample``: one reset attempt's draws.
 PoseSampler = Callable[[np.random.Generator, Any, SpawnFrame], AttemptSample]
-#: ``sample_goal(rng, config) -> quat``: the goal's draws, once after the accepted attempt.
-GoalSampler = Callable[[np.random.Generator, Any], np.ndarray]
+#: ``sample_goal(rng, config, start) -> quat``: the goal's draws, once after the accepted attempt; ``start`` is that
+#: attempt's drawn orientation (``AttemptSample.quat``), for goals relative to the start.
+GoalSampler = Callable[[np.random.Generator, Any, np.ndarray], np.ndarray]
 
 
 # ------------------------------------------------------------------------------------------ outcome

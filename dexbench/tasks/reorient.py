@@ -78,8 +78,8 @@ def sample_pose(rng: np.random.Generator, config: ReorientConfig, frame: SpawnFr
     return AttemptSample(position, quat)
 
 
-def sample_goal(rng: np.random.Generator, config: ReorientConfig) -> np.ndarray:
-    """Draws 4 and 5: the goal orientation, an angle about a random axis."""
+def sample_goal(rng: np.random.Generator, config: ReorientConfig, start: np.ndarray) -> np.ndarray:
+    """Draws 4 and 5: the goal orientation, an angle about a random axis (``start`` is not used)."""
     return _random_rotation(rng, config.goal_angle_range)
 
 

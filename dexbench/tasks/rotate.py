@@ -27,7 +27,12 @@ Version history (an id's dynamics, observation and reward are a contract):
 
 RNG draw order on the env's ``np_random`` (part of the version's contract): per reset attempt, 1. position
 noise ``rng.normal(0, position_noise, size=3)``, 2. initial yaw ``rng.uniform(*init_yaw_range)``; once, after
-the accepted attempt, 3. goal yaw ``rng.uniform(*goal_yaw_range)``.
+the accepted attempt, 3. goal yaw ``rng.uniform(*goal_yaw_range)`` and, with ``goal_mode="relative_either_way"``
+only, 4. its direction ``rng.random() < 0.5``.
+
+``goal_mode`` (:data:`GOAL_MODES`) says what the goal draw means; its default, ``absolute``, is every version's
+behaviour so far: ``absolute`` (the goal yaw is the draw), ``relative`` (the accepted attempt's initial yaw plus
+the draw) and ``relative_either_way`` (the initial yaw plus or minus the draw, each with probability 1/2).
 """
 
 from __future__ import annotations
@@ -40,6 +45,9 @@ import numpy as np
 
 from dexbench.rotations import yaw_quat
 from dexbench.tasks.base import AttemptSample, SpawnFrame, TaskConfig, TaskSpec
+
+#: What a goal draw means (``RotateConfig.goal_mode``): the goal yaw itself, or an offset from the initial yaw.
+GOAL_MODES: tuple[str, ...] = ("absolute", "relative", "relative_either_way")
 
 
 @dataclass(frozen=True)
@@ -59,8 +67,14 @@ class RotateConfig(TaskConfig):
 
     init_yaw_range: tuple[float, float] = (-math.pi, math.pi)
     goal_yaw_range: tuple[float, float] = (-math.pi, math.pi)
+    goal_mode: str = "absolute"
 
     RANGE_FIELDS: ClassVar[tuple[str, ...]] = ("init_yaw_range", "goal_yaw_range")
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not isinstance(self.goal_mode, str) or self.goal_mode not in GOAL_MODES:
+            raise ValueError(f"RotateConfig.goal_mode must be one of {list(GOAL_MODES)}, got {self.goal_mode!r}")
 
 
 def default_config() -> RotateConfig:
@@ -74,9 +88,19 @@ def sample_pose(rng: np.random.Generator, config: RotateConfig, frame: SpawnFram
     return AttemptSample(position, yaw_quat(rng.uniform(*config.init_yaw_range)))
 
 
-def sample_goal(rng: np.random.Generator, config: RotateConfig) -> np.ndarray:
-    """Draw 3: the goal orientation, a yaw drawn once after the accepted attempt."""
-    return yaw_quat(rng.uniform(*config.goal_yaw_range))
+def start_yaw(quat: np.ndarray) -> float:
+    """The yaw (rad) of a drawn initial orientation (a rotation about z, w x y z)."""
+    return 2.0 * math.atan2(float(quat[3]), float(quat[0]))
+
+
+def sample_goal(rng: np.random.Generator, config: RotateConfig, start: np.ndarray) -> np.ndarray:
+    """Draw 3 (and 4): the goal orientation, a yaw drawn once after the accepted attempt (``goal_mode``)."""
+    yaw = rng.uniform(*config.goal_yaw_range)
+    if config.goal_mode == "absolute":
+        return yaw_quat(yaw)
+    if config.goal_mode == "relative_either_way" and rng.random() < 0.5:
+        yaw = -yaw
+    return yaw_quat(start_yaw(start) + yaw)
 
 
 #: An easier variant for learning checks on a CPU budget: the object starts at yaw 0 and the goal is a yaw in

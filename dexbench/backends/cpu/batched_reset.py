@@ -34,17 +34,17 @@ from dexbench.tasks.base import TaskConfig, TaskSpec
 
 def _try_place(
     ob: ObjectBatch, lane: int, row: int, rng: np.random.Generator, task: TaskSpec, cfg: TaskConfig
-) -> bool:
-    """One attempt's draws and placement of ``row`` on ``lane``'s scratch; True if placed (into the row)."""
+) -> np.ndarray | None:
+    """One attempt's draws and placement of ``row`` on ``lane``'s scratch: its drawn orientation if placed."""
     sim = ob.sim
     sample = task.sample_pose(rng, cfg, sim.spawn)
     scratch = ob.scratch(lane)
     mujoco.mj_resetData(sim.model, scratch)
     if not stages.place_object(sim.model, scratch, sim.indices, sample, cfg):
-        return False
+        return None
     ob.load_scratch(lane, row)
     ob.ctrl[row] = sim.ctrl_center
-    return True
+    return sample.quat
 
 
 def _settle(ob: ObjectBatch, rows: np.ndarray, cfg: TaskConfig) -> np.ndarray:
@@ -86,9 +86,16 @@ def reset_rows(
     sub-env whose object did not come to rest in ``cfg.max_reset_attempts`` attempts.
     """
     rng_of = dict(zip(rows.tolist(), rngs, strict=True))
+    start_of: dict[int, np.ndarray] = {}  # each row's last placed attempt's orientation (the goal's start)
 
     def place(lane: int, chunk: list[int]) -> list[int]:
-        return [r for r in chunk if _try_place(ob, lane, r, rng_of[r], task, cfg)]
+        placed = []
+        for r in chunk:
+            start = _try_place(ob, lane, r, rng_of[r], task, cfg)
+            if start is not None:
+                start_of[r] = start
+                placed.append(r)
+        return placed
 
     pending = rows
     for _ in range(cfg.max_reset_attempts):
@@ -99,17 +106,23 @@ def reset_rows(
             break
     else:
         raise reset_error(f"sub-env {int(pending[0])} ({ob.sim.name})", ob.sim, cfg)
-    return _finish(ob, rows, [rng_of[r] for r in rows.tolist()], task, cfg)
+    starts = [start_of[r] for r in rows.tolist()]
+    return _finish(ob, rows, [rng_of[r] for r in rows.tolist()], starts, task, cfg)
 
 
 def _finish(
-    ob: ObjectBatch, rows: np.ndarray, rngs: Sequence[np.random.Generator], task: TaskSpec, cfg: TaskConfig
+    ob: ObjectBatch,
+    rows: np.ndarray,
+    rngs: Sequence[np.random.Generator],
+    starts: Sequence[np.ndarray],
+    task: TaskSpec,
+    cfg: TaskConfig,
 ) -> np.ndarray:
     """Draw each row's goal, pose the goal marker and run ``mj_forward`` on the rows (``stages.finish``)."""
     goals = np.empty((rows.size, 4))
     mocap = ob.sim.indices.mocap
-    for k, (row, rng) in enumerate(zip(rows.tolist(), rngs, strict=True)):
-        goals[k] = task.sample_goal(rng, cfg)
+    for k, (row, rng, start) in enumerate(zip(rows.tolist(), rngs, starts, strict=True)):
+        goals[k] = task.sample_goal(rng, cfg, start)
         ob.mocap_pos[row, mocap] = ob.sim.marker_pos
         ob.mocap_quat[row, mocap] = goals[k]
     ob.batch.forward(ids=rows)

@@ -106,6 +106,7 @@ class WarpBackend:
         )  # fmt: skip
         self._planned = list(resolve("objects", objects) or [])
         self.goals = np.tile(np.array([1.0, 0.0, 0.0, 0.0]), (self.num_envs, 1))
+        self._start_quat = self.goals.copy()  # each row's accepted attempt's drawn orientation (the goal's start)
         self._sims: dict[str, ObjectSim] = {}
         self._object_of: list[str | None] = [None] * self.num_envs
         self._world_object = np.full(self.num_envs, -1, dtype=np.int32)
@@ -302,7 +303,7 @@ class WarpBackend:
             raise reset_error(f"sub-env {first} ({self._object_of[first]})", self._sims[self._object_of[first]], cfg)
         for r in rows.tolist():
             sim = self._sims[self._object_of[r]]
-            self.goals[r] = task.sample_goal(rngs[r], cfg)
+            self.goals[r] = task.sample_goal(rngs[r], cfg, self._start_quat[r])
             state["mocap_pos"][r, sim.indices.mocap] = sim.marker_pos
             state["mocap_quat"][r, sim.indices.mocap] = self.goals[r]
         mask = np.zeros(self.num_envs, dtype=bool)
@@ -339,6 +340,7 @@ class WarpBackend:
         mujoco.mj_resetData(sim.model, data)
         if not stages.place_object(sim.model, data, sim.indices, sample, self.config):
             return False
+        self._start_quat[row] = sample.quat
         state["qpos"][row] = data.qpos
         state["qvel"][row] = 0.0
         state["act"][row] = data.act

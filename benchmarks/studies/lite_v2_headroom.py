@@ -1,0 +1,124 @@
+"""Lite v2 pilot, criterion 2: headroom. Does an oracle trained on a held-out object beat vanilla multi-task on it?
+
+For one candidate setting of :mod:`benchmarks.studies.lite_v2_pilot`, at the Lite budget's cycle and networks:
+vanilla multi-task trains on the Lite track's 10 training objects, and an oracle trains on each of
+:data:`HEADROOM_OBJECTS` (6 held-out objects at evenly spaced elongation ranks of the 29: from the pyramid, 1.0,
+to the flute, 12.4), both for ``--env-steps`` per run. Each run is evaluated on the candidate's settings, the
+oracle on its own object and vanilla on all six, ``--episodes`` protocol episodes per object. The margin is the
+mean over objects of (oracle success - vanilla success) at the last step, with a 95% percentile interval from a
+bootstrap that resamples each method's episodes within each object (2000 draws, seed 0).
+
+Resumable: a run folder with its ``model.zip`` is not trained again, an evaluated run not evaluated again.
+
+    python -m benchmarks.studies.lite_v2_headroom --candidate either_0.4-0.8 [--seeds 0 1 2] [--oracle-seeds 0]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from benchmarks.studies.lite_v2_pilot import CANDIDATES
+from dexbench.objects import LITE_TRAIN_OBJECTS
+
+#: Held-out objects at elongation ranks 0, 6, 11, 17, 22 and 28 of the 29 (longest over shortest extent).
+HEADROOM_OBJECTS: tuple[str, ...] = ("pyramid", "rubiks_cube", "tomato_soup_can", "timer", "large_clamp", "flute")
+
+
+def _train(variant: str, run_dir: Path, objects: tuple[str, ...], seed: int, env_steps: int,
+           env_kwargs: dict[str, Any]) -> Path:  # fmt: skip
+    from baselines.train import budget_config, train
+
+    model = run_dir / "model.zip"
+    if model.exists():
+        return model
+    config = budget_config("lite", variant, len(objects)).replace(total_env_steps=env_steps, checkpoint_every=0)
+    kwargs = {k: v for k, v in env_kwargs.items() if k != "collision"}
+    start = time.perf_counter()
+    train(variant, run_dir, objects=list(objects), config=config.replace(collision=env_kwargs["collision"]),
+          seed=seed, budget="lite", env_kwargs=kwargs, progress=False, log=lambda _: None)  # fmt: skip
+    (run_dir / "train_wall_s.txt").write_text(f"{time.perf_counter() - start:.1f}\n")
+    return model
+
+
+def _evaluate(model: Path, objects: tuple[str, ...], env_kwargs: dict[str, Any], episodes: int) -> dict[str, list]:
+    """Per object: the last-step success (0/1) of each episode."""
+    from dexbench.eval import EvalSettings, evaluate
+
+    out = model.parent / f"eval-{episodes}.json"
+    if out.exists():
+        return json.loads(out.read_text())
+    kwargs = {k: v for k, v in env_kwargs.items() if k != "collision"}
+    settings = EvalSettings(episodes=episodes, collision=env_kwargs["collision"], env_kwargs=kwargs)
+    records = evaluate([str(model)], list(objects), settings, jobs=1)
+    per_object = {r["object"]: [float(e < 0.1) for e in r["runs"][0]["final_rotation_error"]] for r in records}
+    out.write_text(json.dumps(per_object) + "\n")
+    return per_object
+
+
+def margin(oracle: dict[str, list[float]], vanilla: dict[str, list[float]], reps: int = 2000) -> dict[str, Any]:
+    """Mean over objects of oracle minus vanilla success, with its bootstrap interval (episodes within objects)."""
+    rng = np.random.default_rng(0)
+    names = sorted(oracle)
+    point = float(np.mean([np.mean(oracle[n]) - np.mean(vanilla[n]) for n in names]))
+    draws = np.zeros(reps)
+    for n in names:
+        o, v = np.asarray(oracle[n]), np.asarray(vanilla[n])
+        draws += (o[rng.integers(0, len(o), (reps, len(o)))].mean(1) - v[rng.integers(0, len(v), (reps, len(v)))].mean(1))
+    draws /= len(names)
+    lo, hi = np.percentile(draws, [2.5, 97.5])
+    per_object = {n: round(float(np.mean(oracle[n]) - np.mean(vanilla[n])), 3) for n in names}
+    return {"margin": point, "ci": [float(lo), float(hi)], "per_object": per_object}
+
+
+def main() -> None:  # noqa: D103
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--candidate", required=True, choices=sorted(CANDIDATES))
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--oracle-seeds", type=int, nargs="+", default=[0])
+    parser.add_argument("--env-steps", type=int, default=100_000)
+    parser.add_argument("--episodes", type=int, default=10)
+    parser.add_argument("--runs", type=Path, default=Path("runs/lite_v2_pilot"))
+    parser.add_argument("--out", type=Path, default=Path("baselines/results/lite_v2_pilot"))
+    args = parser.parse_args()
+    env_kwargs = CANDIDATES[args.candidate]
+    root = args.runs / f"{args.candidate}-{args.env_steps}"
+    summary_path = args.out / f"headroom-{args.candidate}-{args.env_steps}.json"
+    summary: dict[str, Any] = {"candidate": args.candidate, "env_kwargs": env_kwargs, "env_steps": args.env_steps,
+                               "episodes": args.episodes, "objects": list(HEADROOM_OBJECTS), "vanilla": {},
+                               "oracle": {}, "train_wall_s": {}}  # fmt: skip
+
+    def save() -> None:
+        vanilla = {n: sum((summary["vanilla"][s][n] for s in summary["vanilla"]), []) for n in HEADROOM_OBJECTS}
+        oracle = {n: sum((summary["oracle"][s].get(n, []) for s in summary["oracle"]), []) for n in HEADROOM_OBJECTS}
+        if all(vanilla.values()) and all(oracle.values()):
+            summary["headroom"] = margin(oracle, vanilla)
+        args.out.mkdir(parents=True, exist_ok=True)
+        summary_path.write_text(json.dumps(summary, indent=1) + "\n")
+
+    jobs = [("multitask", s, None) for s in args.seeds[:1]] + [("oracle", s, n) for s in args.oracle_seeds[:1]
+            for n in HEADROOM_OBJECTS] + [("multitask", s, None) for s in args.seeds[1:]] + \
+           [("oracle", s, n) for s in args.oracle_seeds[1:] for n in HEADROOM_OBJECTS]  # fmt: skip
+    for variant, seed, name in jobs:
+        objects = LITE_TRAIN_OBJECTS if name is None else (name,)
+        run_dir = root / (f"multitask-s{seed}" if name is None else f"oracle-{name}-s{seed}")
+        model = _train(variant, run_dir, objects, seed, args.env_steps, env_kwargs)
+        summary["train_wall_s"][run_dir.name] = float((run_dir / "train_wall_s.txt").read_text()) \
+            if (run_dir / "train_wall_s.txt").exists() else None  # fmt: skip
+        evaluated = _evaluate(model, HEADROOM_OBJECTS if name is None else (name,), env_kwargs, args.episodes)
+        if name is None:
+            summary["vanilla"][str(seed)] = evaluated
+        else:
+            summary["oracle"].setdefault(str(seed), {}).update(evaluated)
+        save()
+        print(f"{run_dir.name}: {({k: round(float(np.mean(v)), 2) for k, v in evaluated.items()})}", flush=True)
+    print(json.dumps(summary.get("headroom"), indent=1))
+
+
+if __name__ == "__main__":
+    main()
