@@ -72,7 +72,8 @@ def test_samplers_draw_as_the_reference(seed):
     np.testing.assert_allclose(sample.quat, quat, rtol=0, atol=1e-15)
     lifted = frame.lifted_for(sample.quat, cfg.spawn_clearance)
     np.testing.assert_allclose(sample.position - lifted, noise, rtol=0, atol=1e-15)
-    np.testing.assert_allclose(reorient.sample_goal(ours, cfg, np.array([1.0, 0.0, 0.0, 0.0])), _gym_sample_goal_rotation(ref), rtol=0, atol=1e-15)
+    goal = reorient.sample_goal(ours, cfg, np.array([1.0, 0.0, 0.0, 0.0]))  # the start is not used
+    np.testing.assert_allclose(goal, _gym_sample_goal_rotation(ref), rtol=0, atol=1e-15)
     assert ours.random() == ref.random()  # the same number of draws, in the same order
 
 

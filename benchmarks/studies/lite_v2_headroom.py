@@ -69,7 +69,7 @@ def margin(oracle: dict[str, list[float]], vanilla: dict[str, list[float]], reps
     draws = np.zeros(reps)
     for n in names:
         o, v = np.asarray(oracle[n]), np.asarray(vanilla[n])
-        draws += (o[rng.integers(0, len(o), (reps, len(o)))].mean(1) - v[rng.integers(0, len(v), (reps, len(v)))].mean(1))
+        draws += o[rng.integers(0, len(o), (reps, len(o)))].mean(1) - v[rng.integers(0, len(v), (reps, len(v)))].mean(1)
     draws /= len(names)
     lo, hi = np.percentile(draws, [2.5, 97.5])
     per_object = {n: round(float(np.mean(oracle[n]) - np.mean(vanilla[n])), 3) for n in names}
@@ -116,7 +116,7 @@ def main() -> None:  # noqa: D103
         else:
             summary["oracle"].setdefault(str(seed), {}).update(evaluated)
         save()
-        print(f"{run_dir.name}: {({k: round(float(np.mean(v)), 2) for k, v in evaluated.items()})}", flush=True)
+        print(f"{run_dir.name}: { ({k: round(float(np.mean(v)), 2) for k, v in evaluated.items()}) }", flush=True)
     print(json.dumps(summary.get("headroom"), indent=1))
 
 
