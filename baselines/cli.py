@@ -197,7 +197,7 @@ def run_train(args: argparse.Namespace) -> int:
     try:
         objects = _objects(args)
         config = _config(args, len(objects))
-        check_inputs(args.variant, objects, config, args.seed, args.encoder, args.task)
+        check_inputs(args.variant, objects, config, args.seed, args.encoder, args.task, args.finetune)
         budget = BUDGETS[args.budget]
         if budget.track is not None and args.task != "rotate":
             raise ValueError(f"--budget {args.budget} trains the {budget.track} track's task, rotate; drop --task "

@@ -22,19 +22,19 @@ from baselines.configs import CLOUD_KINDS
 from dexbench.wrappers.point_cloud import PointCloudSettings
 
 
-def make_settings(num_points: int, kind: str = "surface") -> PointCloudSettings:
+def make_settings(num_points: int, kind: str = "surface", goal_pose: str = "goal") -> PointCloudSettings:
     """The training clouds of ``kind`` (:data:`CLOUD_KINDS`) with ``num_points`` points and normals."""
     if kind == "surface":
-        return PointCloudSettings(num_points=num_points)
+        return PointCloudSettings(num_points=num_points, goal_pose=goal_pose)
     if kind == "original":
         return PointCloudSettings(num_points=num_points, sampling="vertices", vertex_normals="original",
-                                  normalization="cloud")  # fmt: skip
+                                  normalization="cloud", goal_pose=goal_pose)  # fmt: skip
     raise ValueError(f"clouds must be one of {CLOUD_KINDS}, got {kind!r}")
 
 
 def run_settings(config: Any) -> PointCloudSettings:
-    """The cloud settings of a run's ``TrainConfig`` (its ``num_points`` and ``clouds``)."""
-    return make_settings(config.num_points, config.clouds)
+    """The cloud settings of a run's ``TrainConfig`` (its ``num_points``, ``clouds`` and ``goal_pose``)."""
+    return make_settings(config.num_points, config.clouds, getattr(config, "goal_pose", "goal"))
 
 
 class CloudPoser:
@@ -54,13 +54,17 @@ class CloudPoser:
         self.lengths = th.as_tensor([len(p.points) for p in point_sets], device=device)
         self.num_points, self.width, self.device = int(settings.num_points), width, device
         self.per_cloud = settings.per_cloud
+        self.goal_pose = settings.goal_pose
         self.generator = th.Generator(device=device)
         self.generator.manual_seed(0)
 
-    def draw(self, obj: np.ndarray) -> th.Tensor:
-        """Body-frame points (+ normals) of the rows' objects: (B, N, C), ``num_points`` uniform point set draws."""
+    def draw(self, obj: np.ndarray, generator: th.Generator | None = None) -> th.Tensor:
+        """Body-frame points (+ normals) of the rows' objects: (B, N, C), ``num_points`` uniform point set draws.
+
+        ``generator``: another stream than the poser's own (a probe that must not move the training draws).
+        """
         rows = th.as_tensor(obj, device=self.device)
-        u = th.rand((len(obj), self.num_points), generator=self.generator, device=self.device)
+        u = th.rand((len(obj), self.num_points), generator=generator or self.generator, device=self.device)
         idx = (u * self.lengths[rows, None]).long()
         body = self.table[rows[:, None], idx]
         if self.per_cloud:  # each cloud by its own centroid and largest radius (normals untouched)
@@ -68,6 +72,10 @@ class CloudPoser:
             radius = xyz.norm(dim=-1).amax(dim=1).clamp_min(1e-12)[:, None, None]
             body = th.cat([xyz / radius, body[..., 3:]], dim=-1)
         return body
+
+    def pose_goal(self, body: th.Tensor, quats: np.ndarray | th.Tensor) -> th.Tensor:
+        """The goal clouds of ``body``: posed by the goals ``quats``, or unrotated with ``goal_pose="fixed"``."""
+        return body if self.goal_pose == "fixed" else self.pose(body, quats)
 
     def pose(self, body: th.Tensor, quats: np.ndarray | th.Tensor) -> th.Tensor:
         """``body`` clouds rotated by ``quats`` (B, 4): the wrapper's ``rotate_batch`` on the device.

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from dexbench.eval.protocol import TRACKS
+from dexbench.geometry import GOAL_POSES
 
 VARIANTS = ("oracle", "multitask", "geometry")
 #: Cloud kinds of a training run (``TrainConfig.clouds``; ``baselines.clouds.make_settings``): ``surface`` (the
@@ -23,6 +24,12 @@ VARIANTS = ("oracle", "multitask", "geometry")
 #: ``original`` (the original code's, ``wrappers.py:38-55``: MuJoCo's mesh vertices drawn uniformly, the original
 #: engine's vertex normals, each cloud normalised on its own).
 CLOUD_KINDS: tuple[str, ...] = ("surface", "original")
+#: Where the geometry networks' point feature comes from (``TrainConfig.point_features``): ``encoder`` (the
+#: PointNet on the clouds of every batch, as the original), ``cached`` (the frozen PointNet's feature of each
+#: collected observation, computed once when acting and stored with the step: updates never run the PointNet;
+#: needs the goal cloud at a fixed pose, ``goal_pose="fixed"``, so that HER's relabelled goals leave it valid) or
+#: ``constant`` (the architecture control: a constant point feature, no clouds observed).
+POINT_FEATURES: tuple[str, ...] = ("encoder", "cached", "constant")
 DEVICES = ("auto", "cpu", "cuda")
 
 
@@ -57,6 +64,12 @@ class TrainConfig:
             with the original engine's normals, each cloud normalised on its own, independent draws for a
             transition's two states); recorded in the policy card, so evaluation draws the same clouds.
         collision: collision geometry of the training envs (recorded in the policy card, so evaluation uses it).
+        point_features: where the geometry networks' point feature comes from (:data:`POINT_FEATURES`).
+        feature_norm: standardise the frozen PointNet's feature before the networks' point branch (a running
+            mean and std per dimension from the collected observations, clipped to ``norm_clip``; the
+            statistics travel in the networks' state).
+        goal_pose: the goal cloud's orientation (``PointCloudSettings.goal_pose``): ``goal`` or ``fixed`` (the
+            body frame, as the original's target cloud, which gym posed only when rendering).
         original_replay: store each episode in ``T + 1`` buffer slots, as the original's buffer does
             (``ddpg_agent.py:136-138``, ``replay_buffer.py:45-52``; see :mod:`baselines.episodes`); off stores each
             episode once.
@@ -89,6 +102,9 @@ class TrainConfig:
     num_points: int = 128
     clouds: str = "surface"
     collision: str = "coacd"
+    point_features: str = "encoder"
+    feature_norm: bool = False
+    goal_pose: str = "goal"
     original_replay: bool = False
     device: str = "auto"
     checkpoint_every: int = 0
@@ -150,6 +166,19 @@ class TrainConfig:
             raise ValueError(f"clouds must be one of {CLOUD_KINDS}, got {self.clouds!r}")
         if self.device not in DEVICES:
             raise ValueError(f"device must be one of {DEVICES}, got {self.device!r}")
+        if self.point_features not in POINT_FEATURES:
+            raise ValueError(f"point_features must be one of {POINT_FEATURES}, got {self.point_features!r}")
+        if self.goal_pose not in GOAL_POSES:
+            raise ValueError(f"goal_pose must be one of {GOAL_POSES}, got {self.goal_pose!r}")
+        if self.point_features == "cached" and (self.goal_pose != "fixed" or self.encoder_bn_train):
+            raise ValueError("point_features='cached' stores one feature per observation: it needs goal_pose='fixed' "
+                             "(a relabelled goal would change a goal-posed cloud) and encoder_bn_train=False "
+                             "(train-mode batch norm makes the feature depend on the batch)")  # fmt: skip
+
+    @property
+    def observes_clouds(self) -> bool:
+        """Whether a geometry run with this config observes point clouds (all but the constant control)."""
+        return self.point_features != "constant"
 
 
 @dataclass(frozen=True)

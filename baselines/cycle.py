@@ -26,6 +26,7 @@ from baselines.clouds import CloudPoser
 from baselines.configs import TrainConfig
 from baselines.episodes import EpisodeReplay, RewardFn, future_probability, sample_new_episodes
 from baselines.geometry_nets import POINT_FEATURE, StateCloudFeatures
+from baselines.pointnet import FEATURE_DIM
 from dexbench.registration import MAX_EPISODE_STEPS
 
 
@@ -49,6 +50,7 @@ class CycleStats:
     critic_loss: float
     collect_s: float
     update_s: float
+    health: dict[str, float] | None = None
 
 
 class CycleTrainer:
@@ -79,6 +81,14 @@ class CycleTrainer:
         self.device = model.device
         dims = {"obs": int(env.observation_space["observation"].shape[0]),
                 "goal": int(env.observation_space["desired_goal"].shape[0]), "action": int(env.action_space.shape[0])}
+        #: The frozen encoder's feature of each collected observation is stored with it (``point_features``).
+        self.cached = poser is not None and config.point_features == "cached"
+        if self.cached:
+            dims["emb"] = FEATURE_DIM
+        if config.feature_norm and getattr(model, "feature_normalizer", None) is None:
+            from baselines.sb3_ext import RunningNormalizer
+
+            model.feature_normalizer = RunningNormalizer((POINT_FEATURE,), clip=config.norm_clip)
         copies = self.horizon + 1 if config.original_replay else 1
         self.replay = EpisodeReplay(len(self.objects), self.horizon, dims, config.buffer_capacity(len(objects)), seed,
                                     copies_per_episode=copies)  # fmt: skip
@@ -123,17 +133,23 @@ class CycleTrainer:
         action[replace] = self.rng.uniform(-1.0, 1.0, (int(replace.sum()), action.shape[1]))
         return action.astype(np.float32)
 
+    def encode(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        """The frozen PointNet's feature (B, 512) of observations' clouds (the actor's copy, eval mode)."""
+        clouds = self._tensors({k: obs[k] for k in ("point_cloud", "goal_point_cloud")})
+        with th.no_grad():
+            return self.model.actor.features.pointnet(clouds["point_cloud"], clouds["goal_point_cloud"]).cpu().numpy()
+
     def _one_pass(self) -> tuple[dict[str, np.ndarray], np.ndarray]:
         """One episode on every sub-env: episode arrays (envs, T(+1), dim) and last-step success."""
         if self.device_episodes is not None:
             return self.device_episodes.one_pass(self.seed)
         n, horizon = self.env.num_envs, self.horizon
         obs = self._obs if self._obs is not None else self.env.reset()
-        out = {"obs": np.empty((n, horizon + 1, self.replay.arrays["obs"].shape[-1]), np.float32),
-               "ag": np.empty((n, horizon + 1, self.replay.arrays["ag"].shape[-1]), np.float32),
-               "g": np.empty((n, horizon, self.replay.arrays["g"].shape[-1]), np.float32),
-               "actions": np.empty((n, horizon, self.replay.arrays["actions"].shape[-1]), np.float32)}  # fmt: skip
+        out = {key: np.empty((n, *self.replay.arrays[key].shape[2:]), np.float32) for key in self.replay.keys}
         for t in range(horizon):
+            if self.cached:  # acting encodes the clouds once; the feature is stored with the step
+                out["emb"][:, t] = feature = self.encode(obs)
+                obs = {**obs, POINT_FEATURE: feature}
             action = self.explore(obs)
             out["obs"][:, t], out["ag"][:, t], out["g"][:, t] = obs["observation"], obs["achieved_goal"], \
                 obs["desired_goal"]  # fmt: skip
@@ -144,6 +160,9 @@ class CycleTrainer:
         last = [info["terminal_observation"] for info in infos]
         out["obs"][:, horizon] = np.stack([o["observation"] for o in last])
         out["ag"][:, horizon] = np.stack([o["achieved_goal"] for o in last])
+        if self.cached:
+            out["emb"][:, horizon] = self.encode({k: np.stack([o[k] for o in last]) for k in ("point_cloud",
+                                                                                          "goal_point_cloud")})
         self._obs = obs
         return out, np.array([bool(info["is_success"]) for info in infos])
 
@@ -192,13 +211,16 @@ class CycleTrainer:
         s = self.replay.sample(self.config.batch_per_object, self.future_p, self.reward_fn)
         obs = self._tensors({"observation": s["obs"], "achieved_goal": s["ag"], "desired_goal": s["g"]})
         nxt = self._tensors({"observation": s["obs_next"], "achieved_goal": s["ag_next"], "desired_goal": s["g"]})
-        if self.poser is not None:
+        if self.cached:  # the stored features: no PointNet pass in an update
+            obs[POINT_FEATURE] = th.as_tensor(s["emb"], device=self.device)
+            nxt[POINT_FEATURE] = th.as_tensor(s["emb_next"], device=self.device)
+        elif self.poser is not None:
             body = self.poser.draw(s["obj"])
-            obs["point_cloud"], obs["goal_point_cloud"] = self.poser.pose(body, s["ag"]), self.poser.pose(body, s["g"])
+            obs["point_cloud"], obs["goal_point_cloud"] = self.poser.pose(body, s["ag"]), self.poser.pose_goal(body, s["g"])
             goal = obs["goal_point_cloud"]
             if self.config.clouds == "original":  # s and s' are two stored observations: two independent draws
                 body = self.poser.draw(s["obj"])
-                goal = self.poser.pose(body, s["g"])
+                goal = self.poser.pose_goal(body, s["g"])
             nxt["point_cloud"], nxt["goal_point_cloud"] = self.poser.pose(body, s["ag_next"]), goal
         norm = self.model.normalizer.normalize
         actions = th.as_tensor(s["actions"], device=self.device)
@@ -264,7 +286,7 @@ class CycleTrainer:
 
     def learn(self) -> tuple[float, float]:
         """``updates_per_cycle`` updates (mean losses), then one polyak update of the targets."""
-        self._one_encoder = self._copies_of_one_encoder()
+        self._one_encoder = not self.cached and self._copies_of_one_encoder()
         self._set_train(True)
         losses = [self.update() for _ in range(self.updates)]
         self._set_train(False)
@@ -272,19 +294,35 @@ class CycleTrainer:
         self.model._n_updates += self.updates
         return float(np.mean([a for a, _ in losses])), float(np.mean([c for _, c in losses]))
 
+    def update_feature_stats(self, episodes: dict[str, np.ndarray]) -> None:
+        """The point feature's running mean and std from the new episodes' steps, into the four networks."""
+        stats = getattr(self.model, "feature_normalizer", None)
+        if stats is None or "emb" not in episodes:
+            return
+        stats.update({POINT_FEATURE: episodes["emb"].reshape(-1, episodes["emb"].shape[-1])})
+        mean, std = (th.as_tensor(v, dtype=th.float32, device=self.device) for v in stats.stats(POINT_FEATURE))
+        for features in self.model.policy.feature_modules():
+            features.set_feature_stats(mean, std)
+
     def cycle(self) -> CycleStats:
-        """Collect, store, normalise, learn."""
+        """Collect, store, normalise, learn; the point branch's health after the update (geometry runs)."""
         start = time.perf_counter()
         episodes, objects, success = self.collect()
         self.replay.store(objects, episodes)
         self.update_normalizer(episodes)
+        self.update_feature_stats(episodes)
         collected = time.perf_counter()
         actor_loss, critic_loss = self.learn()
         self.env_steps += self.steps_per_cycle
         self.model.num_timesteps = self.env_steps
         self.cycles += 1
+        health = None
+        if self.poser is not None:
+            from baselines.branch_health import trainer_health
+
+            health = trainer_health(self, episodes, objects)
         return CycleStats(self.cycles, self.env_steps, success, actor_loss, critic_loss, collected - start,
-                          time.perf_counter() - collected)  # fmt: skip
+                          time.perf_counter() - collected, health)  # fmt: skip
 
     def run(self, total_env_steps: int, on_cycle: Callable[[CycleStats], None] | None = None) -> None:
         """Cycles until ``total_env_steps`` (the last cycle completes)."""

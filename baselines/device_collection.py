@@ -98,7 +98,7 @@ class DeviceEpisodes:
             if poser is not None:  # the geometry variant: its clouds, drawn and posed on the device
                 body = poser.draw(rows)
                 obs["point_cloud"] = poser.pose(body, obs["achieved_goal"])
-                obs["goal_point_cloud"] = poser.pose(body, goal)
+                obs["goal_point_cloud"] = poser.pose_goal(body, goal)
             action = self.explore(obs)
             act_buf[:, t] = action
             backend.step_torch(self.ctrl_center + action * self.ctrl_half)

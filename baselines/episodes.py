@@ -1,7 +1,8 @@
 """Per-object episode buffers with vectorised HER ``future`` sampling (the original's ``replay_buffer`` + ``her``).
 
 One array per quantity holds every object's episodes: ``obs`` (objects, E, T + 1, obs_dim), ``ag`` (objects, E,
-T + 1, goal_dim), ``g`` (objects, E, T, goal_dim), ``actions`` (objects, E, T, action_dim). An update samples
+T + 1, goal_dim), ``g`` (objects, E, T, goal_dim), ``actions`` (objects, E, T, action_dim) and, for a geometry run
+whose frozen encoder's feature is stored with each step, ``emb`` (objects, E, T + 1, feature_dim). An update samples
 ``batch_per_object`` transitions from *each* object's own episodes in one fancy-indexing pass (no per-sample
 Python): rows ``[o * B, (o + 1) * B)`` of a batch come from object ``o``. Relabelling as the original
 (``rl_modules/her.py``): with probability ``1 - 1 / (1 + k)`` the goal becomes the achieved goal at a uniformly
@@ -27,6 +28,8 @@ from dexbench_assets.fsio import atomic_write_bytes
 
 RewardFn = Callable[[np.ndarray, np.ndarray], np.ndarray]
 KEYS = ("obs", "ag", "g", "actions")
+#: The stored point feature of each step (``dims["emb"]``): sampled as ``emb`` and ``emb_next``.
+FEATURE_KEY = "emb"
 
 
 def future_probability(n_sampled_goal: int) -> float:
@@ -45,6 +48,8 @@ def her_batch(
         "ag": arrays["ag"][(*rows, t)], "ag_next": arrays["ag"][(*rows, t + 1)],
         "g": arrays["g"][(*rows, t)], "actions": arrays["actions"][(*rows, t)],
     }  # fmt: skip  (fancy indexing copies: relabelling "g" in place leaves the buffer untouched)
+    if FEATURE_KEY in arrays:  # a step's feature depends on its observation alone: relabelling leaves it valid
+        out["emb"], out["emb_next"] = arrays[FEATURE_KEY][(*rows, t)], arrays[FEATURE_KEY][(*rows, t + 1)]
     her = np.flatnonzero(rng.random(len(t)) < future_p)
     offset = (rng.random(len(her)) * (horizon - t[her])).astype(np.int64)
     out["g"][her] = arrays["ag"][(*(r[her] for r in rows), t[her] + 1 + offset)]
@@ -71,6 +76,9 @@ class EpisodeReplay:
             "g": np.zeros((n_objects, e, t, dims["goal"]), np.float32),
             "actions": np.zeros((n_objects, e, t, dims["action"]), np.float32),
         }
+        if dims.get(FEATURE_KEY):
+            self.arrays[FEATURE_KEY] = np.zeros((n_objects, e, t + 1, dims[FEATURE_KEY]), np.float32)
+        self.keys = tuple(self.arrays)
         self.sizes = np.zeros(n_objects, np.int64)
 
     @property
@@ -94,12 +102,12 @@ class EpisodeReplay:
             sel = np.flatnonzero(objects == obj)
             if self.copies == 1:
                 slots = self._slots(int(obj), len(sel))
-                for key in KEYS:
+                for key in self.keys:
                     self.arrays[key][obj, slots] = episodes[key][sel]
                 continue
             for i in sel:  # one ring-index call per episode, as replay_buffer.py:47
                 slots = self._slots(int(obj), self.copies)
-                for key in KEYS:
+                for key in self.keys:
                     self.arrays[key][obj, slots] = episodes[key][i]
 
     def sample(self, batch_per_object: int, future_p: float, reward_fn: RewardFn) -> dict[str, np.ndarray]:
@@ -125,7 +133,9 @@ class EpisodeReplay:
         import ast
 
         with np.load(path) as data:
-            for key in KEYS:
+            for key in self.keys:
+                if key not in data:
+                    raise ValueError(f"{path}: no {key!r} array, this run needs one; resume with the same config")
                 if data[key].shape != self.arrays[key].shape:
                     raise ValueError(f"{path}: {key} has shape {data[key].shape}, this run needs "
                                      f"{self.arrays[key].shape}; resume with the same config")  # fmt: skip

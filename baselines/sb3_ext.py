@@ -118,6 +118,9 @@ class DexDDPG(DDPG):
     def __init__(self, *args: Any, norm_clip: float = 5.0, obs_clip: float = 200.0, norm_prior: bool = False,
                  **kwargs: Any) -> None:  # fmt: skip
         self.normalizer = RunningNormalizer(NORMALIZED_KEYS, clip=norm_clip, obs_clip=obs_clip, prior=norm_prior)
+        #: The point feature's running statistics (``TrainConfig.feature_norm``; the networks hold their mean and
+        #: std as buffers, this keeps the sums a resumed run continues from).
+        self.feature_normalizer: RunningNormalizer | None = None
         super().__init__(*args, **kwargs)
 
     def predict(self, observation, state=None, episode_start=None, deterministic=False):

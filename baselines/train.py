@@ -59,11 +59,16 @@ def make_vec_env(variant: str, objects: Sequence[str], config: TrainConfig, seed
     kwargs = {"max_episode_steps": episode_steps(env_kwargs, task), **(env_kwargs or {})}
     shared = config.clouds == "original"  # the original's envs of one object drew the same points
     wrappers = ((partial(BatchedPointCloudObservation, settings=cloud, shared_object_draws=shared),)
-                if variant == "geometry" else ())  # fmt: skip
+                if observes_clouds(variant, config) else ())  # fmt: skip
     if backend != "cpu":
         kwargs["backend"] = backend
     return dexbench.make_sb3_vec_env(list(objects), config.num_envs, vectorization="batched", wrappers=wrappers,
                                      seed=seed, task=task, collision=config.collision, **kwargs)  # fmt: skip
+
+
+def observes_clouds(variant: str, config: TrainConfig) -> bool:
+    """Whether a run observes point clouds: the geometry variant, but for its constant-feature control."""
+    return variant == "geometry" and config.observes_clouds
 
 
 def _policy(variant: str, config: TrainConfig, cloud: Any, finetune: bool) -> tuple[Any, dict[str, Any]]:
@@ -74,6 +79,9 @@ def _policy(variant: str, config: TrainConfig, cloud: Any, finetune: bool) -> tu
         return "MultiInputPolicy", kwargs
     kwargs["geometry"] = {"in_channels": 2 * cloud.channels, "critic_outputs": config.critic_outputs,
                           "freeze": not finetune, "bn_train": config.encoder_bn_train}  # fmt: skip
+    if config.point_features != "encoder" or config.feature_norm:  # the keys older runs' models never had
+        kwargs["geometry"] |= {"point_features": config.point_features, "feature_norm": config.feature_norm,
+                               "feature_clip": config.norm_clip}  # fmt: skip
     return GeometryPolicy, kwargs
 
 
@@ -114,7 +122,7 @@ def load_encoder_into(model: Any, checkpoint: str | Path, cloud: Any = None) -> 
             kind = "original" if cloud.per_cloud else "surface"
             raise ValueError(f"{checkpoint}: the encoder was pre-trained on other clouds than the run's ({pairs}); "
                              f"pre-train with `dexbench train encoder --clouds {kind}`")  # fmt: skip
-    if not hasattr(model.policy, "pointnets"):
+    if not getattr(model.policy, "pointnets", lambda: [])():
         raise ValueError("the model has no PointNet to load an encoder into")
     for net in model.policy.pointnets():
         net.load_state_dict(encoder.state_dict())
@@ -138,7 +146,7 @@ def reward_function(objects: Sequence[str], collision: str, env_kwargs: dict[str
 
 
 def check_inputs(variant: str, objects: Sequence[str], config: TrainConfig, seed: int,
-                 encoder: str | Path | None, task: str = "rotate") -> None:  # fmt: skip
+                 encoder: str | Path | None, task: str = "rotate", finetune: bool = False) -> None:  # fmt: skip
     """Every argument, before any work: one-line ``ValueError``/``FileNotFoundError`` naming the input."""
     from dexbench.tasks import get_task
 
@@ -148,7 +156,13 @@ def check_inputs(variant: str, objects: Sequence[str], config: TrainConfig, seed
     if not is_int(seed) or not 0 <= seed < 2**32:
         raise ValueError(f"--seed must be an integer in [0, 2**32), got {seed!r}")
     config.check(len(objects))
-    if variant == "geometry":
+    if variant == "geometry" and not config.observes_clouds:
+        if encoder is not None or finetune:
+            raise ValueError("the constant-feature control (point_features='constant') has no PointNet: drop "
+                             "--encoder and --finetune")  # fmt: skip
+    elif variant == "geometry":
+        if finetune and config.point_features == "cached":
+            raise ValueError("point_features='cached' stores a frozen encoder's feature: it cannot --finetune")
         if encoder is None:
             raise ValueError("the geometry-aware variant needs --encoder (a checkpoint from `dexbench train encoder`)")
         if not Path(encoder).is_file():
@@ -235,10 +249,12 @@ def _resume(run_dir: Path, trainer: Any, log: Callable[[str], None]) -> bool:
     trainer.model.actor.optimizer.load_state_dict(loaded.actor.optimizer.state_dict())
     trainer.model.critic.optimizer.load_state_dict(loaded.critic.optimizer.state_dict())
     trainer.model.normalizer = loaded.normalizer
+    trainer.model.feature_normalizer = getattr(loaded, "feature_normalizer", None)
     trainer.replay.load(ckpt / files["replay"])
     state = json.loads((ckpt / "state.json").read_text())
     trainer.env_steps, trainer.cycles = int(state["env_steps"]), int(state["cycles"])
     _truncate_progress(run_dir / "progress.csv", trainer.cycles)
+    _truncate_progress(run_dir / "health.csv", trainer.cycles)
     trainer.model.num_timesteps = trainer.env_steps
     log(f"resumed from {ckpt} at {trainer.env_steps} env steps")
     return True
@@ -254,10 +270,10 @@ def write_card(run_dir: Path, variant: str, objects: Sequence[str], config: Trai
     """
     from dexbench.eval.card import PolicyCard
 
-    observation = "point_cloud" if variant == "geometry" else "state"
+    observation = "point_cloud" if observes_clouds(variant, config) else "state"
     card = PolicyCard(
         method_name=f"ddpg-her-{variant}", algorithm="DDPG+HER", loader="dexddpg",
-        observation=observation, point_cloud=cloud.to_dict() if variant == "geometry" else None, task=task,
+        observation=observation, point_cloud=cloud.to_dict() if observes_clouds(variant, config) else None, task=task,
         env_id=dexbench.env_id(objects[0], task=task), env_kwargs={"collision": config.collision, **(env_kwargs or {})},
         training={"objects": list(objects), "env_steps": int(env_steps), "seed": int(seed), "variant": variant},
         hyperparameters=hyperparameters,
@@ -314,7 +330,7 @@ def train(
     from baselines.run_folder import run_meta, write_run
 
     run_dir = Path(run_dir)
-    check_inputs(variant, objects, config, seed, encoder, task)
+    check_inputs(variant, objects, config, seed, encoder, task, finetune)
     meta = run_meta(task=task, variant=variant, objects=list(objects), seed=seed, budget=budget,
                     config=config.to_dict(), encoder=str(encoder) if encoder else None, finetune=finetune,
                     env_kwargs=env_kwargs or {}, backend=backend)  # fmt: skip
@@ -328,11 +344,13 @@ def train(
         model = make_model(variant, env, config, seed, finetune, cloud, device=str(device))
         if encoder is not None:
             load_encoder_into(model, encoder, cloud)
-        poser = CloudPoser(objects, cloud, config.collision, device) if variant == "geometry" else None
+        poser = CloudPoser(objects, cloud, config.collision, device) if observes_clouds(variant, config) else None
         reward = reward_function(objects, config.collision, env_kwargs, task)
         trainer = CycleTrainer(model, env, objects, config, reward, seed=seed, poser=poser,
                                horizon=episode_steps(env_kwargs, task))  # fmt: skip
         if backend == "warp":
+            if config.point_features == "cached":
+                raise ValueError("point_features='cached' collects on the cpu backend (drop --backend warp)")
             trainer.collect_on_device()
         resumed = stored is not None and _resume(run_dir, trainer, log)
         run_dir.mkdir(parents=True, exist_ok=True)
@@ -363,6 +381,19 @@ def sb3_logger(run_dir: Path) -> Any:
     return configure(str(run_dir / "logs"), formats)
 
 
+def _log_health(path: Path, stats: Any, logger: Any) -> None:
+    """A ``health.csv`` row (cycle, env steps, the figures) and the SB3 logger's ``health/`` keys."""
+    row = {"cycle": stats.cycle, "env_steps": stats.env_steps, **stats.health}
+    fresh = not path.is_file()
+    with path.open("a", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(row))
+        if fresh:
+            writer.writeheader()
+        writer.writerow(row)
+    for key, value in stats.health.items():
+        logger.record(f"health/{key}", float(value))
+
+
 def _record(logger: Any, row: dict[str, Any]) -> None:
     for column, key in SB3_KEYS.items():
         logger.record(key, float(row[column]))
@@ -384,6 +415,8 @@ def _loop(run_dir: Path, trainer: Any, config: TrainConfig, variant: str, fresh_
 
     def on_cycle(stats: Any) -> None:
         _log_row(run_dir / "progress.csv", stats, state["fresh"])
+        if stats.health is not None:  # the point branch's health (baselines.branch_health)
+            _log_health(run_dir / "health.csv", stats, logger)
         _record(logger, dataclasses.asdict(stats))
         state["fresh"] = False
         bar.update(stats, trainer.steps_per_cycle)

@@ -74,6 +74,9 @@ VertexNormals = Literal["compiled", "original"]
 NORMALIZATIONS: tuple[str, ...] = ("object", "cloud")
 
 Normalization = Literal["object", "cloud"]
+#: What orientation the goal cloud shows (``PointCloudSettings.goal_pose``): the goal's, or the body frame's.
+GOAL_POSES: tuple[str, ...] = ("goal", "fixed")
+GoalPose = Literal["goal", "fixed"]
 
 
 @dataclass(frozen=True)
@@ -88,6 +91,11 @@ class PointCloudSettings:
         normalization: with ``normalize``, ``"object"`` (one centre and scale per object: the point set's) or
             ``"cloud"`` (each drawn cloud by its own centroid and largest radius, as the original code did).
         normals: append unit normals to each point.
+        goal_pose: what orientation the goal cloud shows (:data:`GOAL_POSES`): ``"goal"`` (the goal's, the
+            default) or ``"fixed"`` (the object's body frame, the same draw unrotated: the original's target
+            cloud, whose geom stayed at its compiled pose because gym posed it only when rendering). With
+            ``"fixed"`` the pair of clouds depends on the current observation alone, so a frozen encoder's
+            feature of it can be stored with each step and reused under HER's relabelled goals.
         vertex_normals: with ``sampling="vertices"``, whose vertex normals: ``"compiled"`` (MuJoCo 4's, of the
             scaled mesh) or ``"original"`` (the original engine's: MuJoCo 2.x's crease rule on the unscaled file,
             then multiplied by the mesh scale; needs the source mesh, read through the asset source). Surface
@@ -100,6 +108,7 @@ class PointCloudSettings:
     normals: bool = True
     vertex_normals: VertexNormals = "compiled"
     normalization: Normalization = "object"
+    goal_pose: GoalPose = "goal"
 
     def __post_init__(self) -> None:
         if not is_int(self.num_points):
@@ -121,6 +130,8 @@ class PointCloudSettings:
             raise ValueError(
                 f"PointCloudSettings.normalization must be one of {NORMALIZATIONS}, got {self.normalization!r}"
             )
+        if self.goal_pose not in GOAL_POSES:
+            raise ValueError(f"PointCloudSettings.goal_pose must be one of {GOAL_POSES}, got {self.goal_pose!r}")
         for name in ("normalize", "normals"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise TypeError(f"PointCloudSettings.{name} must be a bool, got {getattr(self, name)!r}")

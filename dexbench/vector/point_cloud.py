@@ -20,6 +20,7 @@ from gymnasium.vector.utils import batch_space
 from dexbench.geometry import PointSet, normalize_clouds, point_set
 from dexbench.vector.options import reset_mask_of, seeds_of
 from dexbench.wrappers.point_cloud import (
+    IDENTITY_QUAT,
     PointCloudSettings,
     Sampling,
     cloud_spaces,
@@ -145,7 +146,10 @@ class BatchedPointCloudObservation(VectorWrapper):
             points = normalize_clouds(points)
         out = {"point_cloud": self._pose(points, normals, _rotations_t(obs["achieved_goal"]))}
         if self.goal_cloud:
-            out["goal_point_cloud"] = self._pose(points, normals, self._goal_rotations_t(obs["desired_goal"], ids))
+            goals = obs["desired_goal"]
+            if self.settings.goal_pose == "fixed":  # the body frame: the single wrapper's IDENTITY_QUAT
+                goals = np.broadcast_to(IDENTITY_QUAT, goals.shape)
+            out["goal_point_cloud"] = self._pose(points, normals, self._goal_rotations_t(goals, ids))
         return out
 
     def _goal_rotations_t(self, quats: np.ndarray, ids: list[int]) -> np.ndarray:

@@ -79,6 +79,9 @@ def rotate_batch(points: np.ndarray, normals: np.ndarray | None, quats: np.ndarr
     return np.concatenate(out, axis=-1).astype(np.float32)
 
 
+#: The body frame's orientation: the goal cloud's with ``PointCloudSettings(goal_pose="fixed")``.
+IDENTITY_QUAT = np.array([1.0, 0.0, 0.0, 0.0])
+
 #: Second word of the point-draw stream's seed (``SeedSequence([seed, DRAW_STREAM_TAG])``): the draws never
 #: share the env's RNG stream. The batched wrapper seeds each sub-env's stream the same way.
 DRAW_STREAM_TAG = 0x9C1D
@@ -186,7 +189,8 @@ class PointCloudObservation(gym.ObservationWrapper, gym.utils.RecordConstructorA
         out = dict(observation)
         out["point_cloud"] = self._rotate(points, normals, observation["achieved_goal"])
         if self.goal_cloud:
-            out["goal_point_cloud"] = self._rotate(points, normals, observation["desired_goal"])
+            goal = observation["desired_goal"] if self.settings.goal_pose == "goal" else IDENTITY_QUAT
+            out["goal_point_cloud"] = self._rotate(points, normals, goal)
         return out
 
     def _rotate(self, points: np.ndarray, normals: np.ndarray, quat: np.ndarray) -> np.ndarray:
