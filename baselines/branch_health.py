@@ -1,4 +1,4 @@
-"""The point branch's health: does a geometry-aware policy's action depend on the clouds it sees?
+"""The point branch's health: whether a geometry-aware policy's action depends on the clouds it sees.
 
 Three figures, for a policy whose features are :class:`~baselines.geometry_nets.StateCloudFeatures`:
 

@@ -216,7 +216,8 @@ class CycleTrainer:
             nxt[POINT_FEATURE] = th.as_tensor(s["emb_next"], device=self.device)
         elif self.poser is not None:
             body = self.poser.draw(s["obj"])
-            obs["point_cloud"], obs["goal_point_cloud"] = self.poser.pose(body, s["ag"]), self.poser.pose_goal(body, s["g"])
+            obs["point_cloud"] = self.poser.pose(body, s["ag"])
+            obs["goal_point_cloud"] = self.poser.pose_goal(body, s["g"])
             goal = obs["goal_point_cloud"]
             if self.config.clouds == "original":  # s and s' are two stored observations: two independent draws
                 body = self.poser.draw(s["obj"])

@@ -46,8 +46,16 @@ def mlp(sizes: list[int]) -> nn.Sequential:
 class StateCloudFeatures(nn.Module):
     """``StatePointCloud``: L2-normalised state and PointNet projections, concatenated (2 x 512)."""
 
-    def __init__(self, state_dim: int, in_channels: int, freeze: bool, bn_train: bool,
-                 point_features: str = "encoder", feature_norm: bool = False, feature_clip: float = 5.0) -> None:  # fmt: skip
+    def __init__(
+        self,
+        state_dim: int,
+        in_channels: int,
+        freeze: bool,
+        bn_train: bool,
+        point_features: str = "encoder",
+        feature_norm: bool = False,
+        feature_clip: float = 5.0,
+    ) -> None:
         super().__init__()
         self.point_features = point_features
         self.pointnet = PointNetEncoder(in_channels=in_channels) if point_features != "constant" else None
