@@ -15,7 +15,7 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
-from dexbench.eval.protocol import TRACKS
+from dexbench.eval.protocol import LITE_ENV_KWARGS
 from dexbench.geometry import GOAL_POSES
 
 VARIANTS = ("oracle", "multitask", "geometry")
@@ -257,7 +257,7 @@ BUDGETS: dict[str, Budget] = {
         "lite",
         {"oracle": _LITE, "multitask": _LITE, "geometry": _LITE.replace(num_points=16)},
         multitask_objects="lite",
-        env_kwargs={"config": dict(TRACKS["lite"]["env_kwargs"]["config"])},
+        env_kwargs={"config": dict(LITE_ENV_KWARGS["config"])},
         track="lite",
         description="the Lite track: its 10 training objects, its goal range and convex-hull collision, "
         "100k env steps per run (one episode per object per cycle, replay ratio 22.966, 3 x 256 networks, "

@@ -268,7 +268,7 @@ def _add_eval_parser(sub: argparse._SubParsersAction) -> None:
     ev.add_argument("--quiet", action="store_true", help="no progress bar")
     ev.set_defaults(func=_cmd_eval)
     ev.epilog = ("Ranked leaderboard entries use their track's settings: "
-                 + "; ".join(f"{name} {spec['env_kwargs']}" for name, spec in TRACKS.items()) + ".")  # fmt: skip
+                 + "; ".join(f"{name} {dict(spec.env_kwargs)}" for name, spec in TRACKS.items()) + ".")  # fmt: skip
 
 
 # ------------------------------------------------------------------------------------- leaderboard

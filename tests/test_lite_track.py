@@ -5,14 +5,15 @@ from __future__ import annotations
 
 import copy
 import json
+import math
 from pathlib import Path
 
 import pytest
 
 from dexbench.cli import main
-from dexbench.eval.leaderboard import build_sections, is_ranked
+from dexbench.eval.leaderboard import build_sections, entry_name, is_ranked, superseded
 from dexbench.eval.policy import model_sha256
-from dexbench.eval.protocol import LITE_ENV_KWARGS, TRACKS, training_issues
+from dexbench.eval.protocol import LITE2_ENV_KWARGS, LITE_ENV_KWARGS, TRACKS, training_issues
 from dexbench.eval.validation import ResultValidationError, load_result, validate_result
 from dexbench.objects import LITE_TRAIN_OBJECTS, SPLITS, TRAIN_OBJECTS
 
@@ -26,11 +27,24 @@ def test_lite_definition_is_frozen():
     spec = TRACKS["lite"]
     assert len(LITE_TRAIN_OBJECTS) == len(set(LITE_TRAIN_OBJECTS)) == 10
     assert set(LITE_TRAIN_OBJECTS) <= set(TRAIN_OBJECTS) and SPLITS["lite"] is LITE_TRAIN_OBJECTS
-    assert spec["training_objects"] == LITE_TRAIN_OBJECTS and spec["max_training_env_steps"] == 100_000
-    assert spec["tasks"] == ("rotate",) and spec["ranked_splits"] == ("test", "lite") and spec["version"] == 1
-    assert (spec["episodes"], spec["max_steps"], spec["env_kwargs"]) == (5, 100, LITE_ENV_KWARGS)
-    assert LITE_ENV_KWARGS == {"collision": "convex_hull",
-                               "config": {"init_yaw_range": [0.0, 0.0], "goal_yaw_range": [0.3, 0.5]}}  # fmt: skip
+    assert spec.training_objects == LITE_TRAIN_OBJECTS and spec.max_training_env_steps == 500_000
+    assert spec.tasks == ("rotate",) and spec.ranked_splits == ("test", "lite") and spec.version == 2
+    assert (spec.episodes, spec.max_steps, spec.env_kwargs) == (5, 100, LITE2_ENV_KWARGS)
+    assert LITE2_ENV_KWARGS == {"collision": "convex_hull", "config": {
+        "init_yaw_range": [-math.pi, math.pi], "goal_yaw_range": [0.4, 0.8], "goal_mode": "relative_either_way"}}
+    (v1,) = spec.past
+    assert (v1.version, v1.max_training_env_steps) == (1, 100_000)
+    assert v1.env_kwargs == LITE_ENV_KWARGS == {
+        "collision": "convex_hull", "config": {"init_yaw_range": [0.0, 0.0], "goal_yaw_range": [0.3, 0.5]}}
+
+
+def test_tracks_are_frozen_values():
+    import dataclasses
+
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        TRACKS["lite"].version = 3
+    with pytest.raises(TypeError):
+        TRACKS["new"] = TRACKS["lite"]  # the mapping is read-only
 
 
 @pytest.mark.skipif(not MANIFEST.is_file(), reason="needs the object manifest of the mesh mirror")
@@ -43,13 +57,13 @@ def test_lite_objects_follow_their_rule():
 
 
 def test_training_rules():
-    assert training_issues("lite", "lite", [100_000, 90_000]) == []
+    assert training_issues("lite", "lite", [500_000, 90_000]) == []
     assert training_issues("lite", "none", [0]) == []
     assert training_issues("lite", ["can", "knife"], [1]) == []
     (objects,) = training_issues("lite", ["can", "cube"], [1])
     assert "cube" in objects and "10 training objects" in objects
-    (budget,) = training_issues("lite", "lite", [100_000, 100_001])
-    assert "100,001" in budget and "100,000" in budget
+    (budget,) = training_issues("lite", "lite", [500_000, 500_001])
+    assert "500,001" in budget and "500,000" in budget
     assert len(training_issues("lite", "train", [10**6])) == 2
     assert training_issues("full", "train", [10**9]) == []  # the full track has no training rules
 
@@ -59,7 +73,7 @@ def test_training_rules():
     ("extra", "needle"),
     [
         (["--training-objects", "train"], "outside the lite track's 10 training objects"),
-        (["--training-env-steps", "200000"], "allows 100,000"),
+        (["--training-env-steps", "600000"], "allows 500,000"),
         (["--task", "reorient"], "ranks the rotate task only"),
     ],
 )
@@ -76,7 +90,7 @@ def test_eval_on_the_lite_track_takes_its_settings(tmp_path, capsys):
     assert main(["eval", "--policy", "random", "--track", "lite", "--objects", "can", "--episodes", "1",
                  "--max-steps", "3", "--out", str(out), "--quiet"]) == 0  # fmt: skip
     doc = load_result(out)
-    assert doc["track"] == "lite" and doc["evaluation"]["env_kwargs"] == LITE_ENV_KWARGS
+    assert doc["track"] == "lite" and doc["evaluation"]["env_kwargs"] == LITE2_ENV_KWARGS
     assert "track lite" in capsys.readouterr().err and not is_ranked(doc)  # a custom list, 1 episode
 
 
@@ -84,14 +98,21 @@ def _lite_entries() -> dict[str, dict]:
     return {p.name: load_result(p) for p in sorted(ENTRIES.glob("*.json")) if load_result(p).get("track") == "lite"}
 
 
-def test_lite_references_are_committed_with_three_runs_each():
-    entries = _lite_entries()
-    methods = {d["method"]["name"] for d in entries.values()}
-    assert methods == {"random", "vanilla multi-task (DDPG+HER)", "geometry-aware multi-task (DDPG+HER)",
-                       "geometry-aware multi-task clean (DDPG+HER)"}  # fmt: skip
-    assert len(entries) == 2 * len(methods)  # the held-out split and the training objects
+V1_METHODS = {"random", "vanilla multi-task (DDPG+HER)", "geometry-aware multi-task (DDPG+HER)",
+              "geometry-aware multi-task clean (DDPG+HER)"}  # fmt: skip
+
+
+def _v1_entries() -> dict[str, dict]:
+    return {name: doc for name, doc in _lite_entries().items() if "--lite-v1-" in name}
+
+
+def test_lite_v1_references_stay_readable_superseded_and_unranked():
+    entries = _v1_entries()
+    assert {d["method"]["name"] for d in entries.values()} == V1_METHODS
+    assert len(entries) == 2 * len(V1_METHODS)  # the held-out split and the training objects
     for name, doc in entries.items():
-        assert is_ranked(doc), name
+        assert not is_ranked(doc) and superseded(doc) == "Lite track v1, superseded by v2", name
+        assert entry_name(doc) == name
         assert len(doc["runs"]) >= 3 and doc["task"]["split"] in ("test", "lite"), name
         for run in doc["runs"]:
             if run["policy"] in ("random", "zero"):
@@ -102,14 +123,13 @@ def test_lite_references_are_committed_with_three_runs_each():
             assert model_sha256(str(folder / "model.zip")) == run["model_sha256"]  # the evaluated file, unchanged
 
 
-def test_lite_table_has_the_gap_and_the_probability_of_improvement():
+def test_lite_table_lists_the_v1_references_as_superseded():
     sections = {key: body for key, _, body in build_sections(ENTRIES)}
     assert ("reorient", "lite") not in sections
-    body = sections[("rotate", "lite")]
-    assert "| gap |" in body and "P(row > column)" in body
-    for name in ("random", "vanilla multi-task (DDPG+HER)", "geometry-aware multi-task (DDPG+HER)",
-                 "geometry-aware multi-task clean (DDPG+HER)"):
-        assert f"| {name} |" in body.replace("\\(", "(").replace("\\)", ")").replace("\\+", "+")
+    body = sections[("rotate", "lite")].replace("\\(", "(").replace("\\)", ")").replace("\\+", "+")
+    for name in V1_METHODS:
+        assert f"| {name} | DDPG+HER |" in body or f"| {name} | {name} |" in body, name
+    assert body.count("Lite track v1, superseded by v2") == len(_v1_entries())
 
 
 def test_a_lite_result_on_another_task_is_invalid():
@@ -122,7 +142,7 @@ def test_a_lite_result_on_another_task_is_invalid():
 @pytest.mark.needs_meshes
 def test_a_committed_checkpoint_rescores_exactly(tmp_path):
     """Re-evaluate one reference checkpoint on three held-out objects: the committed run's results, exactly."""
-    name, doc = next((n, d) for n, d in _lite_entries().items()
+    name, doc = next((n, d) for n, d in _v1_entries().items()
                      if d["method"]["name"].startswith("vanilla") and d["task"]["split"] == "test")  # fmt: skip
     import mujoco
 
@@ -145,7 +165,7 @@ def test_score_dict_of_the_lite_entries(tmp_path, capsys):
 
     from dexbench.eval.stats import iqm
 
-    files = sorted(str(p) for p in ENTRIES.glob("*--lite-test.json"))
+    files = sorted(str(p) for p in ENTRIES.glob("*--lite-v1-test.json"))
     out = tmp_path / "scores.json"
     assert main(["leaderboard", "scores", *files, "--out", str(out)]) == 0
     doc = json.loads(out.read_text())

@@ -52,7 +52,7 @@ def test_exported_score_dict_gives_the_entries_iqm_in_rliable(rly, tmp_path):
     from dexbench.cli import main
 
     _, metrics = rly
-    files = sorted(str(p) for p in ENTRIES.glob("*--lite-test.json"))
+    files = sorted(str(p) for p in ENTRIES.glob("*--lite-v1-test.json"))
     out = tmp_path / "scores.json"
     assert main(["leaderboard", "scores", *files, "--out", str(out)]) == 0
     scores = {k: np.asarray(v) for k, v in json.loads(out.read_text())["scores"].items()}

@@ -5,6 +5,7 @@ Candidates (``CANDIDATES``: ``gym.make`` kwargs of ``DexRotate``, convex hull as
 - ``v1``: Lite v1 (start at yaw 0, goal yaw in [0.3, 0.5]), the reference point;
 - ``either_0.3-0.5``: a uniform initial yaw and a goal 0.3-0.5 rad from it, either way;
 - ``either_0.4-0.8``: a uniform initial yaw and a goal 0.4-0.8 rad from it, either way;
+- ``start0_either_0.4-0.8``: Lite v1's start (yaw 0) and a goal 0.4-0.8 rad from it, either way;
 - ``either_0.6-1.0``: a uniform initial yaw and a goal 0.6-1.0 rad from it, either way;
 - ``full``: the paper's full-range goals (uniform initial and goal yaw).
 
@@ -28,6 +29,9 @@ CANDIDATES: dict[str, dict[str, Any]] = {
     "either_0.4-0.8": {"collision": _HULL, "config": {"init_yaw_range": [-math.pi, math.pi],
                                                        "goal_yaw_range": [0.4, 0.8],
                                                        "goal_mode": "relative_either_way"}},
+    "start0_either_0.4-0.8": {"collision": _HULL, "config": {"init_yaw_range": [0.0, 0.0],
+                                                              "goal_yaw_range": [0.4, 0.8],
+                                                              "goal_mode": "relative_either_way"}},
     "either_0.6-1.0": {"collision": _HULL, "config": {"init_yaw_range": [-math.pi, math.pi],
                                                        "goal_yaw_range": [0.6, 1.0],
                                                        "goal_mode": "relative_either_way"}},

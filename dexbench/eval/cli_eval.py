@@ -103,8 +103,8 @@ def _task(args: argparse.Namespace, card: PolicyCard | None) -> str:
 def _track_settings(track: str) -> EvalSettings:
     """The track's evaluation settings (those of a policy without a card)."""
     spec = TRACKS[track]
-    kwargs = dict(spec["env_kwargs"])
-    return EvalSettings(episodes=spec["episodes"], max_steps=spec["max_steps"], collision=kwargs.pop("collision"),
+    kwargs = dict(spec.env_kwargs)
+    return EvalSettings(episodes=spec.episodes, max_steps=spec.max_steps, collision=kwargs.pop("collision"),
                         env_kwargs=kwargs)  # fmt: skip
 
 
@@ -129,7 +129,7 @@ def _settings(args: argparse.Namespace, card: PolicyCard | None) -> EvalSettings
 def _track_settings_for(args: argparse.Namespace, card: PolicyCard | None) -> EvalSettings:
     track, task = args.track, _task(args, card)
     if not track_offers(track, task):
-        offered = ", ".join(TRACKS[track]["tasks"])
+        offered = ", ".join(TRACKS[track].tasks)
         raise ValueError(f"--track {track} ranks the {offered} task only; evaluate task {task!r} on another track")
     base = _track_settings(track)
     settings = EvalSettings.from_card(card, episodes=base.episodes, max_steps=base.max_steps) if card else base
@@ -298,10 +298,12 @@ def unranked_reasons(doc: dict[str, Any], sources: dict[str, str] | None = None)
     if old:
         reasons.append(old)
     for name, key in (("episodes", "episodes_per_object"), ("max_steps", "max_steps")):
-        if ev[key] != spec[name]:
+        if ev[key] != getattr(spec, name):
             where = f" {sources[key]}" if key in sources else ""
-            reasons.append(f"{_setting(name, ev[key])}{where} (the {track} track uses {spec[name]})")
-    kwargs, wanted = ev["env_kwargs"], spec["env_kwargs"]
+            reasons.append(f"{_setting(name, ev[key])}{where} (the {track} track uses {getattr(spec, name)})")
+    kwargs, wanted = ev["env_kwargs"], dict(spec.env_kwargs)
+    if spec.superseded_by(kwargs) is not None:  # a past definition's settings: the reason above says so
+        wanted = kwargs
     for key in sorted(set(kwargs) | set(wanted)):
         if kwargs.get(key) == wanted.get(key) and (key in kwargs) == (key in wanted):
             continue

@@ -73,7 +73,7 @@ def table_key(doc: dict[str, Any]) -> tuple[str, str]:
 
 def ranked_splits(track: str) -> tuple[str, ...]:
     """The splits ``track`` ranks (the full track: train, test, all; Lite: test and its training objects)."""
-    return tuple(TRACKS[track]["ranked_splits"])
+    return tuple(TRACKS[track].ranked_splits)
 
 
 def declared_training_issues(doc: dict[str, Any]) -> list[str]:
@@ -98,28 +98,38 @@ def is_ranked(doc: dict[str, Any]) -> bool:
 
 
 def superseded(doc: dict[str, Any]) -> str | None:
-    """``"env vN, superseded by vM"`` for a result on a past version of its task, else ``None``."""
+    """Why a result is on a past definition, else ``None``.
+
+    ``"env vN, superseded by vM"`` on a past version of its task; ``"Lite track vN, superseded by vM"`` with the
+    env settings of a past version of its track (:meth:`~dexbench.eval.protocol.Track.superseded_by`).
+    """
     current = result_task(doc).version
     version = doc["task"]["env_version"]
-    return None if version == current else f"env v{version}, superseded by v{current}"
+    if version != current:
+        return f"env v{version}, superseded by v{current}"
+    track = TRACKS[result_track(doc)]
+    past = track.superseded_by(doc["evaluation"]["env_kwargs"])
+    return None if past is None else f"{track.title} track v{past}, superseded by v{track.version}"
 
 
 def entry_name(doc: dict[str, Any]) -> str:
     """``<method-slug>--<split>.json`` (rotate task, full track); other tasks and tracks prefix the split.
 
     For example ``ppo--reorient-test.json``. A custom object list or non-default settings add a hash's first
-    8 hex digits.
+    8 hex digits; a past track version's settings name it (``ppo--lite-v1-test.json``).
     """
     from dexbench.eval.progress import fingerprint
 
     slug = re.sub(r"[^a-z0-9]+", "-", doc["method"]["name"].lower()).strip("-")
     family, track = table_key(doc)
-    prefix = "".join(f"{part}-" for part, default in ((family, DEFAULT_TASK), (track, DEFAULT_TRACK))
+    past = TRACKS[track].superseded_by(doc["evaluation"]["env_kwargs"])
+    label = track if past is None else f"{track}-v{past}"  # a past track version's settings: e.g. lite-v1
+    prefix = "".join(f"{part}-" for part, default in ((family, DEFAULT_TASK), (label, DEFAULT_TRACK))
                      if part != default)  # fmt: skip
     split = doc["task"]["split"]
     if split == "custom":
         split = f"custom-{doc['task']['objects_sha256'][:8]}"
-    if not is_ranked(doc) and doc["task"]["split"] != "custom":
+    if not is_ranked(doc) and doc["task"]["split"] != "custom" and past is None:
         ev = doc["evaluation"]
         split += "-unranked-" + fingerprint([ev["episodes_per_object"], ev["max_steps"], ev["env_kwargs"]])[:8]
     return f"{slug}--{prefix}{split}.json"
@@ -208,7 +218,7 @@ def _check_no_duplicates(docs: list[tuple[Path, dict[str, Any]]]) -> None:
 def engine_notes(docs: list[tuple[Path, dict[str, Any]]]) -> dict[Path, str]:
     """What differs from the protocol's engine and assets, per entry (``""``: nothing known to differ).
 
-    The MuJoCo version against its track's (``TRACKS[track]["mujoco"]``), the asset pipeline version
+    The MuJoCo version against its track's (``TRACKS[track].mujoco``), the asset pipeline version
     against this one, and each object's asset digest against the one most entries of the table recorded.
     """
     from dexbench_assets import PIPELINE_VERSION
@@ -223,7 +233,7 @@ def engine_notes(docs: list[tuple[Path, dict[str, Any]]]) -> dict[Path, str]:
     for path, doc in docs:
         parts = []
         mujoco = doc["libraries"]["mujoco"]
-        engine = TRACKS[result_track(doc)]["mujoco"]
+        engine = TRACKS[result_track(doc)].mujoco
         if mujoco != engine:
             parts.append(f"mujoco {mujoco} (track {engine})")
         assets = doc.get("assets")
@@ -300,7 +310,7 @@ def _gap(test: dict[str, Any] | None, train: dict[str, Any] | None) -> str:
 def _ranked_row(
     rank: int, row: dict[str, Any], notes: dict[Path, str] | None = None, track: str = DEFAULT_TRACK
 ) -> str:
-    test, train = row["splits"].get("test"), row["splits"].get(TRACKS[track]["train_split"])
+    test, train = row["splits"].get("test"), row["splits"].get(TRACKS[track].train_split)
     any_doc = test or train or next(iter(row["splits"].values()))
     cells = [str(rank), escape_cell(row["method"]["name"]), escape_cell(row["method"]["algorithm"]),
              escape_cell(row["method"]["observation"]),
@@ -411,14 +421,14 @@ TABLE_NOTE = (
     "entry holds R independent training runs, each evaluated on every object with the protocol's fixed "
     "episode seeds; IQM and mean over runs x objects with a 95% stratified bootstrap CI over runs within each "
     "object (rliable). *engine, assets*: `protocol` when the result was run on its track's MuJoCo "
-    f"({', '.join(t + ' ' + spec['mujoco'] for t, spec in TRACKS.items())}) and this asset pipeline, else what "
+    f"({', '.join(t + ' ' + spec.mujoco for t, spec in TRACKS.items())}) and this asset pipeline, else what "
     "differs (such a result does not reproduce the others exactly). Generated by `dexbench leaderboard build`.\n\n"
 )
 
 
 def table_title(family: str, track: str) -> str:
     """The heading of one table: the task's env ids and the track, e.g. ``DexRotate, full protocol track``."""
-    return f"{TASKS[family].id_prefix} (task `{family}`), {TRACKS[track]['title']} track"
+    return f"{TASKS[family].id_prefix} (task `{family}`), {TRACKS[track].title} track"
 
 
 def _section_body(family: str, track: str, docs: list[tuple[Path, dict[str, Any]]]) -> str:

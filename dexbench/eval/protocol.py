@@ -10,9 +10,13 @@ from __future__ import annotations
 
 import copy
 import zlib
+from collections.abc import Mapping
+from dataclasses import dataclass
+from types import MappingProxyType
 from typing import Any
 
 from dexbench.objects import LITE_TRAIN_OBJECTS, SPLITS
+from dexbench.tasks import rotate
 
 #: The protocol version written into new results.
 PROTOCOL_VERSION = 1
@@ -31,39 +35,112 @@ PROTOCOLS: dict[int, dict[str, Any]] = {
     },
 }
 BOOTSTRAP: dict[str, Any] = PROTOCOLS[PROTOCOL_VERSION]["bootstrap"]
-#: The Lite track's env settings: the original's collision (convex hull of the whole mesh: no CoACD to prepare)
-#: and a short turn of 0.3-0.5 rad from yaw 0, the goal range a DDPG+HER learner solves within its budget.
-LITE_ENV_KWARGS: dict[str, Any] = {
-    "collision": "convex_hull", "config": {"init_yaw_range": [0.0, 0.0], "goal_yaw_range": [0.3, 0.5]},
-}  # fmt: skip
+#: The Lite track's env-step budget per run (version 2; version 1 allowed 100,000).
+LITE_MAX_TRAINING_ENV_STEPS = 500_000
+#: The Lite track's version-1 env settings: the original's collision (convex hull of the whole mesh: no CoACD to
+#: prepare) and a short turn of 0.3-0.5 rad from yaw 0 (``rotate.EASY``), which a DDPG+HER learner solves within
+#: its budget, but which a random policy reaches at some step in a quarter of the episodes.
+LITE_ENV_KWARGS: dict[str, Any] = {"collision": "convex_hull", "config": rotate.EASY}
+#: The Lite track's current env settings (version 2): a goal 0.4-0.8 rad either way from the start
+#: (``rotate.EITHER_WAY``), on the original's collision.
+LITE2_ENV_KWARGS: dict[str, Any] = {"collision": "convex_hull", "config": rotate.EITHER_WAY}
 #: The original's geometry (every object one mesh geom, which MuJoCo collides by its convex hull), on which the
 #: paper's numbers were measured: the full protocol's episodes and steps on it are the ``hull`` track.
 HULL_ENV_KWARGS: dict[str, Any] = {"collision": "convex_hull"}
-#: Leaderboard tracks by name: what each one ranks (its episodes per object, steps and env settings, the task
-#: families and splits it ranks) and, where it has them, its training rules: the objects a ranked run may train
-#: on (``training_objects``) and its env-step budget (``max_training_env_steps``, per run, every env step the
-#: policy and any pre-trained part of it saw). ``train_split`` is the split of a method's training objects, whose
-#: result gives the table's train column and generalisation gap. ``mujoco``: the engine its reference numbers
-#: come from. ``version`` names the track's definition: changing any value of a track is a new version (full
-#: v2: its engine moved from mujoco 4.0.1 to 4.1.0, where its references were re-run on env v2).
-TRACKS: dict[str, dict[str, Any]] = {
-    "full": dict(title="full protocol", version=2, episodes=DEFAULT_EPISODES, max_steps=DEFAULT_MAX_STEPS,
-                 env_kwargs=DEFAULT_ENV_KWARGS, tasks=None, ranked_splits=("train", "test", "all"),
-                 train_split="train", training_objects=None, max_training_env_steps=None, mujoco="4.1.0"),
-    "hull": dict(title="original geometry (convex hull)", version=1, episodes=DEFAULT_EPISODES,
-                 max_steps=DEFAULT_MAX_STEPS, env_kwargs=HULL_ENV_KWARGS, tasks=None,
-                 ranked_splits=("train", "test", "all"), train_split="train", training_objects=None,
-                 max_training_env_steps=None, mujoco="4.1.0"),
-    "lite": dict(title="Lite", version=1, episodes=DEFAULT_EPISODES, max_steps=DEFAULT_MAX_STEPS,
-                 env_kwargs=LITE_ENV_KWARGS, tasks=("rotate",), ranked_splits=("test", "lite"), train_split="lite",
-                 training_objects=LITE_TRAIN_OBJECTS, max_training_env_steps=100_000, mujoco="4.1.0"),
-}  # fmt: skip
+
+
+@dataclass(frozen=True)
+class TrackVersion:
+    """A past definition of a track: its results are listed as superseded, never ranked."""
+
+    version: int
+    env_kwargs: Mapping[str, Any]
+    max_training_env_steps: int | None
+
+
+@dataclass(frozen=True)
+class Track:
+    """A leaderboard track: what it ranks, how it evaluates and what training it admits (one frozen value).
+
+    Attributes:
+        name: the track's key in :data:`TRACKS` (a result's ``track``).
+        title: its heading on the leaderboard.
+        version: its definition's version; changing any value below is a new version (``past`` keeps the old).
+        episodes, max_steps: episodes per object and run, steps per episode.
+        env_kwargs: the ``gymnasium.make`` kwargs of every evaluation env (``collision``, ``config``).
+        tasks: the task families it ranks (``None``: every family).
+        ranked_splits: the splits it ranks; ``train_split`` gives the tables' train column (generalisation gap).
+        training_objects: the objects a ranked run may train on (``None``: any).
+        max_training_env_steps: a ranked run's env-step budget, every env step the policy and any pre-trained
+            part of it saw (``None``: no budget).
+        mujoco: the engine its reference numbers come from (a result on another does not reproduce them exactly).
+        past: its earlier definitions (:class:`TrackVersion`).
+    """
+
+    name: str
+    title: str
+    version: int
+    episodes: int
+    max_steps: int
+    env_kwargs: Mapping[str, Any]
+    tasks: tuple[str, ...] | None
+    ranked_splits: tuple[str, ...]
+    train_split: str
+    training_objects: tuple[str, ...] | None
+    max_training_env_steps: int | None
+    mujoco: str
+    past: tuple[TrackVersion, ...] = ()
+
+    def offers(self, family: str) -> bool:
+        """Whether the track has a table for task ``family``."""
+        return self.tasks is None or family in self.tasks
+
+    def admits(self, episodes: int, max_steps: int, env_kwargs: Mapping[str, Any]) -> bool:
+        """Whether an evaluation used the track's episodes, steps and env settings (its ranked table)."""
+        return episodes == self.episodes and max_steps == self.max_steps and dict(env_kwargs) == self.env_kwargs
+
+    def superseded_by(self, env_kwargs: Mapping[str, Any]) -> int | None:
+        """The past version whose env settings ``env_kwargs`` are (its results are superseded), else ``None``."""
+        if dict(env_kwargs) == self.env_kwargs:
+            return None
+        return next((past.version for past in self.past if dict(env_kwargs) == past.env_kwargs), None)
+
+    def training_issues(self, training_objects: str | list[str], env_steps: list[int]) -> list[str]:
+        """Why a method's declared training does not fit the track's rules (empty when it fits).
+
+        ``training_objects``: a split name, ``none`` or object names; ``env_steps``: each run's training env steps.
+        """
+        out = []
+        allowed = self.training_objects
+        if allowed is not None and training_objects != "none":
+            names = SPLITS[training_objects] if isinstance(training_objects, str) else training_objects
+            extra = sorted(set(names) - set(allowed))
+            if extra:
+                shown = ", ".join(extra[:3]) + (f" and {len(extra) - 3} more" if len(extra) > 3 else "")
+                out.append(f"trained on {shown}, outside the {self.name} track's {len(allowed)} training objects")
+        budget = self.max_training_env_steps
+        if budget is not None and any(steps > budget for steps in env_steps):
+            out.append(f"a run trained {max(env_steps):,} env steps (the {self.name} track allows {budget:,})")
+        return out
+
+
+#: Leaderboard tracks by name (full v2: its engine moved from mujoco 4.0.1 to 4.1.0, where its references were re-run
+#: on env v2; Lite v2: goals either way from the start, 0.4-0.8 rad, and a 500k env-step budget).
+TRACKS: Mapping[str, Track] = MappingProxyType({
+    "full": Track("full", "full protocol", 2, DEFAULT_EPISODES, DEFAULT_MAX_STEPS, DEFAULT_ENV_KWARGS, None,
+                  ("train", "test", "all"), "train", None, None, "4.1.0"),
+    "hull": Track("hull", "original geometry (convex hull)", 1, DEFAULT_EPISODES, DEFAULT_MAX_STEPS,
+                  HULL_ENV_KWARGS, None, ("train", "test", "all"), "train", None, None, "4.1.0"),
+    "lite": Track("lite", "Lite", 2, DEFAULT_EPISODES, DEFAULT_MAX_STEPS, LITE2_ENV_KWARGS, ("rotate",),
+                  ("test", "lite"), "lite", LITE_TRAIN_OBJECTS, LITE_MAX_TRAINING_ENV_STEPS, "4.1.0",
+                  past=(TrackVersion(1, LITE_ENV_KWARGS, 100_000),)),
+})  # fmt: skip
 #: The track of a result that names none.
 DEFAULT_TRACK = "full"
-#: The engine the full track's numbers come from (each track names its own, ``TRACKS[name]["mujoco"]``). A result
+#: The engine the full track's numbers come from (each track names its own, ``TRACKS[name].mujoco``). A result
 #: reproduces a ranked entry exactly only with the same MuJoCo version and the same prepared assets; the
 #: leaderboard says so next to every result run on another.
-PROTOCOL_MUJOCO = TRACKS["full"]["mujoco"]
+PROTOCOL_MUJOCO = TRACKS["full"].mujoco
 
 
 def episode_seed(object_name: str, episode: int) -> int:
@@ -88,8 +165,7 @@ def protocol_record(version: int = PROTOCOL_VERSION) -> dict[str, Any]:
 
 def track_offers(track: str, family: str) -> bool:
     """Whether ``track`` has a table for task ``family``."""
-    tasks = TRACKS[track]["tasks"]
-    return tasks is None or family in tasks
+    return TRACKS[track].offers(family)
 
 
 def track_for(env_kwargs: dict[str, Any], family: str) -> str:
@@ -98,32 +174,17 @@ def track_for(env_kwargs: dict[str, Any], family: str) -> str:
     ``dexbench eval`` without ``--track`` puts a result in the track it was run on: a policy card of the
     original's geometry lands in ``hull``, not unranked in ``full``. Settings of no track: :data:`DEFAULT_TRACK`.
     """
-    for name, spec in TRACKS.items():
-        if spec["env_kwargs"] == env_kwargs and track_offers(name, family):
+    for name, track in TRACKS.items():
+        if dict(track.env_kwargs) == env_kwargs and track.offers(family):
             return name
     return DEFAULT_TRACK
 
 
 def training_issues(track: str, training_objects: str | list[str], env_steps: list[int]) -> list[str]:
-    """Why a method's declared training does not fit ``track``'s rules (empty when it fits).
-
-    ``training_objects``: a split name, ``none`` or object names; ``env_steps``: each run's training env steps.
-    """
-    spec, out = TRACKS[track], []
-    allowed = spec["training_objects"]
-    if allowed is not None and training_objects != "none":
-        names = SPLITS[training_objects] if isinstance(training_objects, str) else training_objects
-        extra = sorted(set(names) - set(allowed))
-        if extra:
-            shown = ", ".join(extra[:3]) + (f" and {len(extra) - 3} more" if len(extra) > 3 else "")
-            out.append(f"trained on {shown}, outside the {track} track's {len(allowed)} training objects")
-    budget = spec["max_training_env_steps"]
-    if budget is not None and any(steps > budget for steps in env_steps):
-        out.append(f"a run trained {max(env_steps):,} env steps (the {track} track allows {budget:,})")
-    return out
+    """Why a method's declared training does not fit ``track``'s rules (:meth:`Track.training_issues`)."""
+    return TRACKS[track].training_issues(training_objects, env_steps)
 
 
 def is_default_protocol(episodes: int, max_steps: int, env_kwargs: dict[str, Any], track: str = DEFAULT_TRACK) -> bool:
-    """Whether an evaluation used the track's episodes, steps and env settings (its ranked table)."""
-    spec = TRACKS[track]
-    return episodes == spec["episodes"] and max_steps == spec["max_steps"] and env_kwargs == spec["env_kwargs"]
+    """Whether an evaluation used the track's episodes, steps and env settings (:meth:`Track.admits`)."""
+    return TRACKS[track].admits(episodes, max_steps, env_kwargs)

@@ -145,7 +145,7 @@ def rule_versions(doc: dict[str, Any]) -> list[Issue]:
         issues.append(Issue("$.track", "known track", f"unknown track {track!r} (known: {list(TRACKS)})"))
     elif task is not None and not track_offers(track, family):
         issues.append(Issue("$.track", "a track of the task", f"the {track} track has no table for task "
-                            f"{family!r} (it ranks {list(TRACKS[track]['tasks'])})"))  # fmt: skip
+                            f"{family!r} (it ranks {list(TRACKS[track].tasks)})"))  # fmt: skip
     protocol = doc["protocol"]
     if protocol["version"] not in PROTOCOLS or protocol != protocol_record(protocol["version"]):
         issues.append(Issue("$.protocol", "the protocol's fixed statistics",

@@ -76,6 +76,13 @@ class RotateConfig(TaskConfig):
         if not isinstance(self.goal_mode, str) or self.goal_mode not in GOAL_MODES:
             raise ValueError(f"RotateConfig.goal_mode must be one of {list(GOAL_MODES)}, got {self.goal_mode!r}")
 
+    def to_dict(self) -> dict[str, Any]:
+        """Every field; ``goal_mode`` only when it is not ``absolute``, so records of earlier configs are unchanged."""
+        out = super().to_dict()
+        if out["goal_mode"] == "absolute":
+            del out["goal_mode"]
+        return out
+
 
 def default_config() -> RotateConfig:
     """The benchmark protocol's config of ``DexRotate``."""
@@ -108,12 +115,19 @@ def sample_goal(rng: np.random.Generator, config: RotateConfig, start: np.ndarra
 #: learner can. Not part of the protocol.
 EASY: dict[str, Any] = {"init_yaw_range": [0.0, 0.0], "goal_yaw_range": [0.3, 0.5]}
 
+#: The Lite track's goals (its version 2): a uniform initial yaw and a goal 0.4-0.8 rad from it, either way
+#: (``goal_mode="relative_either_way"``). A random policy reaches the goal at some step of 9% of the held-out
+#: episodes (``rotate.EASY``: 28%); ``benchmarks/studies/lite_v2_pilot.py`` compares the candidates.
+EITHER_WAY: dict[str, Any] = {
+    "init_yaw_range": [-math.pi, math.pi], "goal_yaw_range": [0.4, 0.8], "goal_mode": "relative_either_way",
+}  # fmt: skip
+
 TASK = TaskSpec(
     name="rotate",
     id_prefix="DexRotate",
     version=2,
     config_class=RotateConfig,
-    presets={"easy": EASY},
+    presets={"easy": EASY, "either_way": EITHER_WAY},
     sample_pose=sample_pose,
     sample_goal=sample_goal,
     doc=__doc__ or "",
