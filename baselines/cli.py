@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from baselines.configs import BUDGETS, CLEAN_CHANGES, CLOUD_KINDS, LITE_ENCODER, encoder_overrides
+from baselines.configs import BUDGETS, CLOUD_KINDS, LITE_ENCODER, encoder_overrides
 from dexbench_assets import COLLISION_MODES as COLLISIONS
 
 VARIANT_HELP = {"oracle": "single-object DDPG+HER oracle", "multitask": "vanilla multi-task DDPG+HER",
@@ -151,7 +151,7 @@ def _config(args: argparse.Namespace, n_objects: int) -> Any:
                  "replay_ratio": args.replay_ratio, "batch_per_object": args.batch_per_object}  # fmt: skip
     config = config.replace(**{k: v for k, v in overrides.items() if v is not None})
     if args.clean:
-        config = config.replace(**CLEAN_CHANGES)
+        config = BUDGETS[args.budget].clean(config)
         if args.budget == "paper" and args.collision is None:
             config = config.replace(collision="coacd")
     if args.replay is not None:
@@ -270,8 +270,9 @@ def run_encoder(args: argparse.Namespace) -> int:
     from dexbench.objects import objects_of
 
     try:
-        lite = args.budget == "lite"
-        train_objects = objects_of(list(args.objects)) if args.objects else objects_of("lite" if lite else "train")
+        budget = BUDGETS[args.budget]
+        default = budget.encoder_objects or budget.multitask_objects
+        train_objects = objects_of(list(args.objects)) if args.objects else objects_of(default)
         device = resolve_device(args.device)
         out = Path(args.out)
         if out.exists() and not out.is_dir():

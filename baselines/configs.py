@@ -17,6 +17,7 @@ from typing import Any
 
 from dexbench.eval.protocol import LITE_ENV_KWARGS
 from dexbench.geometry import GOAL_POSES
+from dexbench.tasks import rotate
 
 VARIANTS = ("oracle", "multitask", "geometry")
 #: Cloud kinds of a training run (``TrainConfig.clouds``; ``baselines.clouds.make_settings``): ``surface`` (the
@@ -181,9 +182,20 @@ class TrainConfig:
         return self.point_features != "constant"
 
 
+#: What ``--clean`` changes: the original's quirks off (one-output critic, eval-mode PointNet batch norm, each
+#: episode stored once, surface clouds, no normaliser prior); on the ``paper`` budget it also trains on CoACD
+#: (unless ``--collision`` is given).
+CLEAN_CHANGES: dict[str, Any] = {"critic_outputs": 1, "encoder_bn_train": False, "original_replay": False,
+                                 "clouds": "surface", "normalizer_prior": False}  # fmt: skip
+
 @dataclass(frozen=True)
 class Budget:
-    """A named budget: the config per variant and, for multi-task variants, which objects train."""
+    """A named budget: the config per variant and, for multi-task variants, which objects train.
+
+    ``clean_changes``: what ``--clean`` changes (the original's quirks off); ``encoder``: the ``EncoderConfig``
+    fields its pre-training changes; ``encoder_objects``: the split its encoder pre-trains on (``None``: the
+    run's own training objects).
+    """
 
     name: str
     configs: dict[str, TrainConfig] = field(default_factory=dict)
@@ -191,6 +203,13 @@ class Budget:
     description: str = ""
     env_kwargs: dict[str, Any] | None = None
     track: str | None = None
+    clean_changes: dict[str, Any] = field(default_factory=lambda: dict(CLEAN_CHANGES))
+    encoder: dict[str, Any] = field(default_factory=dict)
+    encoder_objects: str | None = "train"
+
+    def clean(self, config: TrainConfig) -> TrainConfig:
+        """``config`` without the original's quirks (``--clean``)."""
+        return config.replace(**self.clean_changes)
 
 
 #: The original code's defaults (``arguments_ddpg.py``); the oracle budget is the paper's 3,400M / 85 = 40M.
@@ -199,11 +218,6 @@ class Budget:
 _PAPER = TrainConfig(total_env_steps=40_000_000, checkpoint_every=1_000_000, collision="convex_hull",
                      original_replay=True, clouds="original", normalizer_prior=True)  # fmt: skip
 
-#: What ``--clean`` changes: the original's quirks off (one-output critic, eval-mode PointNet batch norm, each
-#: episode stored once, surface clouds, no normaliser prior); on the ``paper`` budget it also trains on CoACD
-#: (unless ``--collision`` is given).
-CLEAN_CHANGES: dict[str, Any] = {"critic_outputs": 1, "encoder_bn_train": False, "original_replay": False,
-                                 "clouds": "surface", "normalizer_prior": False}  # fmt: skip
 #: CPU-sized cycle: 2 whole episodes per cycle (200 env steps) and the paper's replay ratio, networks 3 x 256.
 _SHORT = TrainConfig(
     total_env_steps=200_000, rollouts_per_cycle=2, num_envs=1, hidden=(256, 256, 256), buffer_per_object=200_000,
@@ -230,8 +244,19 @@ LITE_ENCODER = {"samples_per_epoch": 4000, "epochs": 30, "num_points": 16, "clou
 
 
 def encoder_overrides(budget: str) -> dict[str, Any]:
-    """The ``EncoderConfig`` fields a budget's pre-training changes (the Lite track's; none for the others)."""
-    return dict(LITE_ENCODER) if budget == "lite" else {}
+    """The ``EncoderConfig`` fields a budget's pre-training changes (``Budget.encoder``)."""
+    return dict(BUDGETS[budget].encoder)
+
+
+#: The Lite track's version-2 references (``TRACKS["lite"]``): its 10 objects, one episode of each per cycle, the
+#: paper's replay ratio, 3 x 256 networks, 500,000 env steps (its budget). The geometry-aware networks see
+#: 128-point clouds, their goal cloud at a fixed pose as the original's, through the frozen PointNet's feature
+#: cached at collection (``point_features="cached"``): an update costs what the networks cost.
+_LITE2 = _LITE.replace(total_env_steps=500_000, num_points=128, checkpoint_every=100_000)
+_LITE2_POINTS = {"point_features": "cached", "goal_pose": "fixed", "encoder_bn_train": False}
+#: Its encoder: pre-trained on the 85 training objects (never the held-out 29), 128 points, 20,000 samples per
+#: epoch for 30 epochs (the original: 100,000 per epoch); the held-out rotation error is reported beside it.
+LITE2_ENCODER = {"samples_per_epoch": 20_000, "epochs": 30, "num_points": 128, "clouds": "surface"}
 
 
 BUDGETS: dict[str, Budget] = {
@@ -259,9 +284,25 @@ BUDGETS: dict[str, Budget] = {
         multitask_objects="lite",
         env_kwargs={"config": dict(LITE_ENV_KWARGS["config"])},
         track="lite",
-        description="the Lite track: its 10 training objects, its goal range and convex-hull collision, "
-        "100k env steps per run (one episode per object per cycle, replay ratio 22.966, 3 x 256 networks, "
+        encoder=LITE_ENCODER,
+        encoder_objects=None,
+        description="the Lite track (v1, superseded): its 10 training objects, its goal range and convex-hull "
+        "collision, 100k env steps per run (one episode per object per cycle, replay ratio 22.966, 3 x 256 networks, "
         "16-point clouds); about 4 min (multi-task) and 20 min (geometry-aware) of training on one CPU core.",
+    ),  # fmt: skip
+    "lite2": Budget(
+        "lite2",
+        {"oracle": _LITE2, "multitask": _LITE2, "geometry": _LITE2.replace(**_LITE2_POINTS)},
+        multitask_objects="lite",
+        env_kwargs={"config": dict(rotate.EITHER_WAY)},
+        track="lite",
+        clean_changes={**CLEAN_CHANGES, "feature_norm": True},
+        encoder=LITE2_ENCODER,
+        encoder_objects="train",
+        description="the Lite track (v2): its 10 training objects, goals 0.4-0.8 rad either way from yaw 0, "
+        "convex-hull collision, 500k env steps per run (one episode per object per cycle, replay ratio 22.966, "
+        "3 x 256 networks); geometry-aware: 128-point clouds through the frozen encoder's cached feature "
+        "(--clean: also standardised), its encoder pre-trained on the 85 training objects.",
     ),  # fmt: skip
     "paper": Budget(
         "paper",

@@ -87,15 +87,20 @@ def encoder_config(spec: SweepSpec, job: Job) -> Any:
 
 def pretrain_encoder(spec: SweepSpec, job: Job, out: Path, log: Callable[[str], None] = print) -> Path:
     """The job's encoder, pre-trained on its objects by the budget's rules (reused when already there)."""
+    from baselines.configs import BUDGETS
     from baselines.cycle import resolve_device
     from baselines.pointnet import pretrain
+    from dexbench.objects import objects_of
 
     folder = encoder_dir(out, job)
     if (folder / "encoder.pt").is_file():
         return folder / "encoder.pt"
     train_config = spec.config(job)
     tmp = folder.with_name(folder.name + ".partial")
-    path, _ = pretrain(job.objects, (), tmp, encoder_config(spec, job), collision=train_config.collision, log=log,
+    split = BUDGETS[spec.budget].encoder_objects
+    objects = job.objects if split is None else objects_of(split)
+    heldout = objects_of("test") if split == "train" else ()  # reported, never trained on
+    path, _ = pretrain(objects, heldout, tmp, encoder_config(spec, job), collision=train_config.collision, log=log,
                        device=resolve_device(train_config.device))  # fmt: skip
     os.replace(tmp, folder)  # a killed pre-training leaves only the .partial folder, redone from scratch
     return folder / path.name

@@ -17,7 +17,9 @@ A sweep spec is a TOML file (format :data:`SPEC_FORMAT`, read by :func:`load_spe
     [[methods]]
     variant = "geometry"
     encoder = "pretrain"          # one encoder per seed, pre-trained by the budget's rules, inside the job
-    clean = true                  # optional: without the original's quirks (baselines.configs.CLEAN_CHANGES)
+    clean = true                  # optional: without the original's quirks (the budget's clean_changes)
+    point_features = "constant"   # optional: the geometry network's point feature (baselines.configs.POINT_FEATURES;
+                                  # "constant", the architecture control, takes no encoder)
     name = "my method"            # optional: the leaderboard name (default: the policy card's)
 
     [resources]
@@ -53,7 +55,7 @@ EXECUTORS = ("local", "slurm", "debug")
 EVAL_ONLY = ("random", "zero")
 SPEC_KEYS = {"format", "name", "budget", "task", "seeds", "eval_splits", "methods", "resources", "slurm",
              "total_env_steps", "eval_jobs", "eval_episodes", "checkpoints_dir", "checkpoint_every"}  # fmt: skip
-METHOD_KEYS = {"variant", "objects", "object_subsets", "encoder", "name", "per_object", "clean"}
+METHOD_KEYS = {"variant", "objects", "object_subsets", "encoder", "name", "per_object", "clean", "point_features"}
 RESOURCE_KEYS = {"cpus_per_job", "timeout_min", "mem_gb"}
 
 
@@ -72,11 +74,13 @@ class Method:
     encoder: str | None = None
     per_object: bool = False
     clean: bool = False
+    point_features: str | None = None
 
     @property
     def kind(self) -> str:
-        """``<variant>`` or ``<variant>-clean``: the first part of its job keys and result file names."""
-        return f"{self.variant}-clean" if self.clean else self.variant
+        """``<variant>[-clean][-<point_features>]``: the first part of its job keys and result file names."""
+        points = f"-{self.point_features}" if self.point_features else ""
+        return self.variant + ("-clean" if self.clean else "") + points
 
 
 @dataclass(frozen=True)
@@ -128,13 +132,15 @@ class SweepSpec:
 
     def config(self, job: Job) -> Any:
         """The job's :class:`~baselines.configs.TrainConfig` (the budget's, sized to its objects)."""
-        from baselines.configs import CLEAN_CHANGES
+        from baselines.configs import BUDGETS
         from baselines.train import budget_config
 
         n = None if job.method.variant == "oracle" else len(job.objects)
         config = budget_config(self.budget, job.method.variant, n)
         if job.method.clean:
-            config = config.replace(**CLEAN_CHANGES)
+            config = BUDGETS[self.budget].clean(config)
+        if job.method.point_features is not None:
+            config = config.replace(point_features=job.method.point_features)
         if self.total_env_steps is not None:
             config = config.replace(total_env_steps=self.total_env_steps)
         if self.checkpoint_every is not None:
@@ -173,7 +179,7 @@ def _objects(path: Path, key: str, value: Any) -> tuple[str, tuple[str, ...]]:
 
 
 def _method(path: Path, index: int, raw: Any, budget: str) -> list[Method]:
-    from baselines.configs import BUDGETS, VARIANTS
+    from baselines.configs import BUDGETS, POINT_FEATURES, VARIANTS
 
     key = f"methods[{index}]"
     if not isinstance(raw, dict):
@@ -185,7 +191,16 @@ def _method(path: Path, index: int, raw: Any, budget: str) -> list[Method]:
     if variant not in (*VARIANTS, *EVAL_ONLY):
         raise _fail(path, f"{key}.variant", f"{variant!r}: one of {[*VARIANTS, *EVAL_ONLY]}")
     encoder = raw.get("encoder")
-    if variant == "geometry" and encoder != "pretrain" and not (isinstance(encoder, str) and Path(encoder).is_file()):
+    points = raw.get("point_features")
+    if points is not None and (variant != "geometry" or points not in POINT_FEATURES):
+        raise _fail(path, f"{key}.point_features", f"{points!r}: the geometry variant's, one of {list(POINT_FEATURES)}")
+    for flag in ("clean", "per_object"):
+        if flag in raw and not isinstance(raw[flag], bool):
+            raise _fail(path, f"{key}.{flag}", f"{raw[flag]!r}: a TOML boolean (true or false)")
+    if points == "constant":
+        if encoder is not None:
+            raise _fail(path, f"{key}.encoder", "the constant-feature control has no PointNet: drop encoder")
+    elif variant == "geometry" and encoder != "pretrain" and not (isinstance(encoder, str) and Path(encoder).is_file()):
         raise _fail(path, f"{key}.encoder", "the geometry variant needs encoder = \"pretrain\" or an encoder.pt path")
     if variant != "geometry" and encoder is not None:
         raise _fail(path, f"{key}.encoder", f"only the geometry variant takes an encoder, not {variant}")
@@ -204,7 +219,7 @@ def _method(path: Path, index: int, raw: Any, budget: str) -> list[Method]:
         value = list(value) if isinstance(value, tuple) else value
         label, names = _objects(path, f"{key}.objects", value)
         out.append(Method(variant, names, label, name, encoder, bool(raw.get("per_object", variant == "oracle")),
-                          bool(raw.get("clean", False))))  # fmt: skip
+                          bool(raw.get("clean", False)), points))  # fmt: skip
     return out
 
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import copy
 import json
-import math
 from pathlib import Path
 
 import pytest
@@ -31,7 +30,7 @@ def test_lite_definition_is_frozen():
     assert spec.tasks == ("rotate",) and spec.ranked_splits == ("test", "lite") and spec.version == 2
     assert (spec.episodes, spec.max_steps, spec.env_kwargs) == (5, 100, LITE2_ENV_KWARGS)
     assert LITE2_ENV_KWARGS == {"collision": "convex_hull", "config": {
-        "init_yaw_range": [-math.pi, math.pi], "goal_yaw_range": [0.4, 0.8], "goal_mode": "relative_either_way"}}
+        "init_yaw_range": [0.0, 0.0], "goal_yaw_range": [0.4, 0.8], "goal_mode": "relative_either_way"}}
     (v1,) = spec.past
     assert (v1.version, v1.max_training_env_steps) == (1, 100_000)
     assert v1.env_kwargs == LITE_ENV_KWARGS == {

@@ -10,7 +10,11 @@ bootstrap that resamples each method's episodes within each object (2000 draws, 
 
 Resumable: a run folder with its ``model.zip`` is not trained again, an evaluated run not evaluated again.
 
-    python -m benchmarks.studies.lite_v2_headroom --candidate either_0.4-0.8 [--seeds 0 1 2] [--oracle-seeds 0]
+    python -m benchmarks.studies.lite_v2_headroom --candidate start0_either_0.4-0.8 --env-steps 500000 \\
+        --budget lite2 --vanilla-runs sweeps/lite2/runs --oracle-seeds 0 1
+
+With ``--vanilla-runs``, vanilla multi-task's runs are the Lite v2 sweep's reference runs
+(``baselines/sweeps/lite2.toml``), which train on these very settings; only the oracles train here.
 """
 
 from __future__ import annotations
@@ -31,18 +35,25 @@ HEADROOM_OBJECTS: tuple[str, ...] = ("pyramid", "rubiks_cube", "tomato_soup_can"
 
 
 def _train(variant: str, run_dir: Path, objects: tuple[str, ...], seed: int, env_steps: int,
-           env_kwargs: dict[str, Any]) -> Path:  # fmt: skip
+           env_kwargs: dict[str, Any], budget: str) -> Path:  # fmt: skip
     from baselines.train import budget_config, train
 
     model = run_dir / "model.zip"
     if model.exists():
         return model
-    config = budget_config("lite", variant, len(objects)).replace(total_env_steps=env_steps, checkpoint_every=0)
+    config = budget_config(budget, variant, len(objects)).replace(total_env_steps=env_steps)
     kwargs = {k: v for k, v in env_kwargs.items() if k != "collision"}
     start = time.perf_counter()
     train(variant, run_dir, objects=list(objects), config=config.replace(collision=env_kwargs["collision"]),
-          seed=seed, budget="lite", env_kwargs=kwargs, progress=False, log=lambda _: None)  # fmt: skip
+          seed=seed, budget=budget, env_kwargs=kwargs, progress=False, log=lambda _: None, resume=True)  # fmt: skip
     (run_dir / "train_wall_s.txt").write_text(f"{time.perf_counter() - start:.1f}\n")
+    return model
+
+
+def _wait_for(model: Path, poll_s: float = 60.0) -> Path:
+    """A run another process trains (the track's sweep): wait until its ``model.zip`` is written."""
+    while not model.is_file():
+        time.sleep(poll_s)
     return model
 
 
@@ -85,6 +96,9 @@ def main() -> None:  # noqa: D103
     parser.add_argument("--episodes", type=int, default=10)
     parser.add_argument("--runs", type=Path, default=Path("runs/lite_v2_pilot"))
     parser.add_argument("--out", type=Path, default=Path("baselines/results/lite_v2_pilot"))
+    parser.add_argument("--budget", default="lite", help="the training budget's cycle and networks (lite, lite2)")
+    parser.add_argument("--vanilla-runs", type=Path, help="take vanilla multi-task's runs from this folder (a "
+                        "sweep's runs/, multitask-lite-s<seed>) instead of training them; waits for each")  # fmt: skip
     args = parser.parse_args()
     env_kwargs = CANDIDATES[args.candidate]
     root = args.runs / f"{args.candidate}-{args.env_steps}"
@@ -107,7 +121,11 @@ def main() -> None:  # noqa: D103
     for variant, seed, name in jobs:
         objects = LITE_TRAIN_OBJECTS if name is None else (name,)
         run_dir = root / (f"multitask-s{seed}" if name is None else f"oracle-{name}-s{seed}")
-        model = _train(variant, run_dir, objects, seed, args.env_steps, env_kwargs)
+        if name is None and args.vanilla_runs is not None:
+            run_dir = args.vanilla_runs / f"multitask-lite-s{seed}"
+            model = _wait_for(run_dir / "model.zip")
+        else:
+            model = _train(variant, run_dir, objects, seed, args.env_steps, env_kwargs, args.budget)
         summary["train_wall_s"][run_dir.name] = float((run_dir / "train_wall_s.txt").read_text()) \
             if (run_dir / "train_wall_s.txt").exists() else None  # fmt: skip
         evaluated = _evaluate(model, HEADROOM_OBJECTS if name is None else (name,), env_kwargs, args.episodes)

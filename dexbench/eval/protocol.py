@@ -41,7 +41,7 @@ LITE_MAX_TRAINING_ENV_STEPS = 500_000
 #: prepare) and a short turn of 0.3-0.5 rad from yaw 0 (``rotate.EASY``), which a DDPG+HER learner solves within
 #: its budget, but which a random policy reaches at some step in a quarter of the episodes.
 LITE_ENV_KWARGS: dict[str, Any] = {"collision": "convex_hull", "config": rotate.EASY}
-#: The Lite track's current env settings (version 2): a goal 0.4-0.8 rad either way from the start
+#: The Lite track's current env settings (version 2): a goal 0.4-0.8 rad either way from yaw 0
 #: (``rotate.EITHER_WAY``), on the original's collision.
 LITE2_ENV_KWARGS: dict[str, Any] = {"collision": "convex_hull", "config": rotate.EITHER_WAY}
 #: The original's geometry (every object one mesh geom, which MuJoCo collides by its convex hull), on which the
@@ -125,7 +125,7 @@ class Track:
 
 
 #: Leaderboard tracks by name (full v2: its engine moved from mujoco 4.0.1 to 4.1.0, where its references were re-run
-#: on env v2; Lite v2: goals either way from the start, 0.4-0.8 rad, and a 500k env-step budget).
+#: on env v2; Lite v2: goals 0.4-0.8 rad either way from yaw 0, and a 500k env-step budget).
 TRACKS: Mapping[str, Track] = MappingProxyType({
     "full": Track("full", "full protocol", 2, DEFAULT_EPISODES, DEFAULT_MAX_STEPS, DEFAULT_ENV_KWARGS, None,
                   ("train", "test", "all"), "train", None, None, "4.1.0"),

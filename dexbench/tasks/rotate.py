@@ -115,11 +115,11 @@ def sample_goal(rng: np.random.Generator, config: RotateConfig, start: np.ndarra
 #: learner can. Not part of the protocol.
 EASY: dict[str, Any] = {"init_yaw_range": [0.0, 0.0], "goal_yaw_range": [0.3, 0.5]}
 
-#: The Lite track's goals (its version 2): a uniform initial yaw and a goal 0.4-0.8 rad from it, either way
-#: (``goal_mode="relative_either_way"``). A random policy reaches the goal at some step of 9% of the held-out
-#: episodes (``rotate.EASY``: 28%); ``benchmarks/studies/lite_v2_pilot.py`` compares the candidates.
+#: The Lite track's goals (its version 2): the object starts at yaw 0 and the goal is 0.4-0.8 rad from it, either
+#: way (``goal_mode="relative_either_way"``). A random policy reaches the goal at some step of 7% of the held-out
+#: episodes (``EASY``: 28%); ``benchmarks/studies/lite_v2_pilot.py`` compares the candidates.
 EITHER_WAY: dict[str, Any] = {
-    "init_yaw_range": [-math.pi, math.pi], "goal_yaw_range": [0.4, 0.8], "goal_mode": "relative_either_way",
+    "init_yaw_range": [0.0, 0.0], "goal_yaw_range": [0.4, 0.8], "goal_mode": "relative_either_way",
 }  # fmt: skip
 
 TASK = TaskSpec(
