@@ -115,9 +115,10 @@ def main() -> None:  # noqa: D103
         args.out.mkdir(parents=True, exist_ok=True)
         summary_path.write_text(json.dumps(summary, indent=1) + "\n")
 
-    jobs = [("multitask", s, None) for s in args.seeds[:1]] + [("oracle", s, n) for s in args.oracle_seeds[:1]
-            for n in HEADROOM_OBJECTS] + [("multitask", s, None) for s in args.seeds[1:]] + \
-           [("oracle", s, n) for s in args.oracle_seeds[1:] for n in HEADROOM_OBJECTS]  # fmt: skip
+    first = [("oracle", s, n) for s in args.oracle_seeds[:1] for n in HEADROOM_OBJECTS]
+    vanilla = [("multitask", s, None) for s in args.seeds]
+    jobs = [*first, *vanilla] if args.vanilla_runs else [*vanilla[:1], *first, *vanilla[1:]]  # others train those
+    jobs += [("oracle", s, n) for s in args.oracle_seeds[1:] for n in HEADROOM_OBJECTS]
     for variant, seed, name in jobs:
         objects = LITE_TRAIN_OBJECTS if name is None else (name,)
         run_dir = root / (f"multitask-s{seed}" if name is None else f"oracle-{name}-s{seed}")
