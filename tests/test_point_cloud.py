@@ -94,6 +94,30 @@ def test_goal_cloud_is_current_cloud_rotated_by_relative_rotation():
     np.testing.assert_allclose(cur[:, 3:] @ rel.T, goal[:, 3:], atol=1e-5)
 
 
+@pytest.mark.parametrize("per_cloud", [False, True], ids=["object", "cloud"])
+def test_fixed_goal_pose_shows_the_draw_in_the_body_frame_and_batches_bit_for_bit(per_cloud):
+    """``goal_pose="fixed"``: the goal cloud is the current one rotated back by the object's orientation, for any goal;
+    the batched wrapper gives the single wrapper's clouds."""
+    from dexbench.vector import BatchedPointCloudObservation, DexRotateVectorEnv
+
+    settings = PointCloudSettings(num_points=32, goal_pose="fixed", normalization="cloud" if per_cloud else "object")
+    env = PointCloudObservation(DexRotateEnv("power_drill", collision="convex_hull"), settings)
+    obs, _ = env.reset(seed=2)
+    obs, *_ = env.step(env.action_space.sample())
+    back = _quat_mat(obs["achieved_goal"]).T
+    cur, goal = obs["point_cloud"].astype(np.float64), obs["goal_point_cloud"].astype(np.float64)
+    np.testing.assert_allclose(cur[:, :3] @ back.T, goal[:, :3], atol=1e-5)
+    np.testing.assert_allclose(cur[:, 3:] @ back.T, goal[:, 3:], atol=1e-5)
+    venv = BatchedPointCloudObservation(DexRotateVectorEnv(1, object_name="power_drill", collision="convex_hull"),
+                                        settings)  # fmt: skip
+    single, _ = env.reset(seed=5)
+    batched, _ = venv.reset(seed=5)
+    for key in ("point_cloud", "goal_point_cloud"):
+        assert batched[key][0].tobytes() == single[key].tobytes(), key
+    venv.close()
+    env.close()
+
+
 def test_seeded_draws_and_resampling_every_step():
     def clouds(seed):
         env = PointCloudObservation(DexRotateEnv("cube", collision="convex_hull"))
