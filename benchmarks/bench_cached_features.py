@@ -40,9 +40,11 @@ WAYS = {
 def make_trainer(way: str, objects: list[str], batch: int, env_kwargs: dict) -> CycleTrainer:
     """A Lite v2 geometry trainer of ``way`` whose buffers hold one collected cycle."""
     th.manual_seed(0)
-    base = BUDGETS["lite2"].configs["geometry-clean"]
-    config = base.replace(num_envs=len(objects), rollouts_per_cycle=len(objects), batch_per_object=batch,
-                          **{"feature_norm": False, "goal_pose": "goal", **WAYS[way]})  # fmt: skip
+    budget = BUDGETS["lite2"]
+    base = budget.clean(budget.configs["geometry"]).replace(
+        feature_norm=False, goal_pose="goal", point_features="encoder"
+    )
+    config = base.replace(num_envs=len(objects), rollouts_per_cycle=len(objects), batch_per_object=batch, **WAYS[way])
     cloud = run_settings(config)
     clouds = config.point_features != "constant"
     env = make_vec_env("geometry", objects, config, seed=0, cloud=cloud, env_kwargs=env_kwargs)
@@ -73,11 +75,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if min(args.updates, args.batch, args.threads) < 1:
         parser.error("--updates, --batch and --threads must be >= 1")
-    from dexbench.eval.protocol import TRACKS
-
     envelope.mark_start()
     th.set_num_threads(args.threads)
-    env_kwargs = {"config": TRACKS["lite"].env_kwargs["config"]} if hasattr(TRACKS["lite"], "env_kwargs") else {}
+    env_kwargs = dict(BUDGETS["lite2"].env_kwargs)
     trainers = {way: make_trainer(way, list(args.objects), args.batch, env_kwargs) for way in WAYS}
     for trainer in trainers.values():
         trainer.update()  # warm-up

@@ -26,7 +26,7 @@ from docgen_common import OUT
 from docgen_curves import gen_curves
 from docgen_gallery import gallery_settings, gen_gallery
 from docgen_leaderboard import gen_leaderboard
-from docgen_lite import gen_lite_gain
+from docgen_lite import gen_lite_gain, gen_lite_pilot
 from docgen_spec import gen_spec
 
 
@@ -39,6 +39,7 @@ def generate(gallery: str | None = None) -> None:
     gen_cli()
     gen_leaderboard()
     gen_lite_gain()
+    gen_lite_pilot()
     gen_curves()
     gen_gallery(settings)
     print(f"docs/_scripts/gen_pages.py: generated in {time.perf_counter() - t0:.1f} s "
