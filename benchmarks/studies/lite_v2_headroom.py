@@ -87,7 +87,7 @@ def margin(oracle: dict[str, list[float]], vanilla: dict[str, list[float]], reps
     return {"margin": point, "ci": [float(lo), float(hi)], "per_object": per_object}
 
 
-def main() -> None:  # noqa: D103
+def _args() -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--candidate", required=True, choices=sorted(CANDIDATES))
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
@@ -99,7 +99,11 @@ def main() -> None:  # noqa: D103
     parser.add_argument("--budget", default="lite", help="the training budget's cycle and networks (lite, lite2)")
     parser.add_argument("--vanilla-runs", type=Path, help="take vanilla multi-task's runs from this folder (a "
                         "sweep's runs/, multitask-lite-s<seed>) instead of training them; waits for each")  # fmt: skip
-    args = parser.parse_args()
+    return parser.parse_args()
+
+
+def main() -> None:  # noqa: D103
+    args = _args()
     env_kwargs = CANDIDATES[args.candidate]
     root = args.runs / f"{args.candidate}-{args.env_steps}"
     summary_path = args.out / f"headroom-{args.candidate}-{args.env_steps}.json"

@@ -153,7 +153,8 @@ def _gain_figure(reference: dict[str, Any], name: str, geometry: dict[str, Any],
             "convexity and elongation.\n```\n\n"
             f"`{name}` is ahead on {_objects(ahead)}, behind on {_objects(behind)} and level on "
             f"{_objects(len(gain) - ahead - behind)}. Spearman's rank correlation of the gain with convexity "
-            f"({len(pairs)} watertight meshes) is {rho_c[0]:+.2f} [{rho_c[1]:+.2f}, {rho_c[2]:+.2f}], with elongation "
+            f"({len(pairs)} watertight meshes) is {rho_c[0]:+.2f} [{rho_c[1]:+.2f}, {rho_c[2]:+.2f}], "
+            f"with elongation "
             f"{rho_e[0]:+.2f} [{rho_e[1]:+.2f}, {rho_e[2]:+.2f}] (95% bootstrap intervals over objects); the "
             "paper's finding, larger gains on irregular shapes, predicts a negative correlation with convexity.\n")  # fmt: skip
 
