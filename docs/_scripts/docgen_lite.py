@@ -147,16 +147,18 @@ def _gain_figure(reference: dict[str, Any], name: str, geometry: dict[str, Any],
     pairs = [(gain[o], shape[o]) for o in gain if shape[o] is not None]
     rho_c = _spearman_ci([p[0] for p in pairs], [p[1] for p in pairs])
     rho_e = _spearman_ci(list(gain.values()), [long[o] for o in gain])
-    return (f"```{{figure}} /_generated/lite_gain_{index}.png\n:alt: per-object gain of {name}, Lite track\n\n"
-            f"The {len(gain)} held-out objects: `{name}` minus `{ref_name}`, final success per object (mean over "
-            f"{len(geometry['runs'])} and {len(reference['runs'])} runs x 5 episodes), against each object's "
-            "convexity and elongation.\n```\n\n"
-            f"`{name}` is ahead on {_objects(ahead)}, behind on {_objects(behind)} and level on "
-            f"{_objects(len(gain) - ahead - behind)}. Spearman's rank correlation of the gain with convexity "
-            f"({len(pairs)} watertight meshes) is {rho_c[0]:+.2f} [{rho_c[1]:+.2f}, {rho_c[2]:+.2f}], "
-            f"with elongation "
-            f"{rho_e[0]:+.2f} [{rho_e[1]:+.2f}, {rho_e[2]:+.2f}] (95% bootstrap intervals over objects); the "
-            "paper's finding, larger gains on irregular shapes, predicts a negative correlation with convexity.\n")  # fmt: skip
+    return (
+        f"```{{figure}} /_generated/lite_gain_{index}.png\n:alt: per-object gain of {name}, Lite track\n\n"
+        f"The {len(gain)} held-out objects: `{name}` minus `{ref_name}`, final success per object (mean over "
+        f"{len(geometry['runs'])} and {len(reference['runs'])} runs x 5 episodes), against each object's "
+        "convexity and elongation.\n```\n\n"
+        f"`{name}` is ahead on {_objects(ahead)}, behind on {_objects(behind)} and level on "
+        f"{_objects(len(gain) - ahead - behind)}. Spearman's rank correlation of the gain with convexity "
+        f"({len(pairs)} watertight meshes) is {rho_c[0]:+.2f} [{rho_c[1]:+.2f}, {rho_c[2]:+.2f}], "
+        f"with elongation "
+        f"{rho_e[0]:+.2f} [{rho_e[1]:+.2f}, {rho_e[2]:+.2f}] (95% bootstrap intervals over objects); the "
+        "paper's finding, larger gains on irregular shapes, predicts a negative correlation with convexity.\n"
+    )
 
 
 def _chosen_candidate(floor: dict[str, Any]) -> str | None:
