@@ -246,9 +246,16 @@ def load_rates(path: Path | None = None) -> dict[str, Any]:
 
 
 def rate_key(variant: str, config: Any) -> str:
-    """``<variant>/<hidden width>`` (geometry: ``/<points>``), the key of a measured rate."""
+    """``<variant>/<hidden width>`` (geometry: ``/<points>``), the key of a measured rate.
+
+    A geometry run whose point feature is not the encoder's per batch names it: ``geometry-cached/256/128``,
+    ``geometry-constant/256`` (no clouds).
+    """
+    points = getattr(config, "point_features", "encoder")
+    if variant == "geometry" and points != "encoder":
+        variant = f"geometry-{points}"
     key = f"{variant}/{config.hidden[0]}"
-    return f"{key}/{config.num_points}" if variant == "geometry" else key
+    return key if variant == "geometry-constant" or not variant.startswith("geometry") else f"{key}/{config.num_points}"
 
 
 def estimate(spec: SweepSpec, rates: dict[str, Any] | None = None) -> dict[str, Any]:
