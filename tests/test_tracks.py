@@ -1,0 +1,27 @@
+"""Tracks as frozen values, and the engine a default install gets."""
+
+import tomllib
+from pathlib import Path
+
+from packaging.requirements import Requirement
+
+from dexbench.eval.protocol import TRACKS
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_the_core_install_gets_every_tracks_engine():
+    deps = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["dependencies"]
+    (mujoco,) = [Requirement(d) for d in deps if Requirement(d).name == "mujoco"]
+    for name, track in TRACKS.items():
+        assert mujoco.specifier.contains(track.mujoco), (name, track.mujoco, str(mujoco.specifier))
+
+
+def test_each_track_admits_its_own_settings_and_supersedes_only_its_past():
+    for track in TRACKS.values():
+        assert track.admits(track.episodes, track.max_steps, dict(track.env_kwargs))
+        assert not track.admits(track.episodes + 1, track.max_steps, dict(track.env_kwargs))
+        assert track.superseded_by(dict(track.env_kwargs)) is None
+        for past in track.past:
+            assert past.version < track.version and track.superseded_by(dict(past.env_kwargs)) == past.version
+            assert not track.admits(track.episodes, track.max_steps, dict(past.env_kwargs))
