@@ -5,24 +5,27 @@ import math
 import gymnasium as gym
 import numpy as np
 import pytest
-import torch as th
-from scipy.spatial.transform import Rotation
 
-from baselines.cli import register
-from baselines.clouds import CloudPoser, make_settings
-from baselines.configs import BUDGETS, TrainConfig
-from baselines.cycle import CycleTrainer
-from baselines.episodes import EpisodeReplay, future_probability
-from baselines.geometry_nets import GeometryPolicy
-from baselines.pointnet import EncoderConfig, PointNetEncoder, PretrainHeads, geodesic_error, rotation_loss
-from baselines.sb3_ext import RunningNormalizer
-from baselines.train import make_model, make_vec_env, reward_function
-from dexbench.cli import main
-from dexbench.eval.validation import load_result
-from dexbench.layout import obs_slice
-from dexbench.registration import env_id
-from dexbench.wrappers import PointCloudObservation
-from dexbench.wrappers.point_cloud import PointCloudSettings
+th = pytest.importorskip("torch")  # the fast tier without the train extra skips this module
+pytest.importorskip("stable_baselines3")
+
+from scipy.spatial.transform import Rotation  # noqa: E402
+
+from baselines.cli import register  # noqa: E402
+from baselines.clouds import CloudPoser, make_settings  # noqa: E402
+from baselines.configs import BUDGETS, TrainConfig  # noqa: E402
+from baselines.cycle import CycleTrainer  # noqa: E402
+from baselines.episodes import EpisodeReplay, future_probability  # noqa: E402
+from baselines.geometry_nets import GeometryPolicy  # noqa: E402
+from baselines.pointnet import EncoderConfig, PointNetEncoder, PretrainHeads, geodesic_error, rotation_loss  # noqa: E402
+from baselines.sb3_ext import RunningNormalizer  # noqa: E402
+from baselines.train import make_model, make_vec_env, reward_function  # noqa: E402
+from dexbench.cli import main  # noqa: E402
+from dexbench.eval.validation import load_result  # noqa: E402
+from dexbench.layout import obs_slice  # noqa: E402
+from dexbench.registration import env_id  # noqa: E402
+from dexbench.wrappers import PointCloudObservation  # noqa: E402
+from dexbench.wrappers.point_cloud import PointCloudSettings  # noqa: E402
 
 pytestmark = pytest.mark.needs_meshes
 SMOKE = BUDGETS["smoke"].configs["oracle"]

@@ -700,10 +700,11 @@ def test_assets_add_refuses_an_existing_name(tmp_path, monkeypatch, capsys):
     other = tmp_path / "other.stl"
     trimesh.creation.box((0.04, 0.05, 0.06)).export(other)
     assert main(["assets", "add", "mybox", str(mesh), "--collision", "convex_hull"]) == 0
+    first = json.loads((tmp_path / "home" / "custom_objects.json").read_text())
     code, _, err = _run(["assets", "add", "mybox", str(other), "--collision", "convex_hull"], capsys)
     assert code == 2 and "already exists" in err and "--replace" in err
     registry = json.loads((tmp_path / "home" / "custom_objects.json").read_text())
-    assert "box-" not in registry["objects"]["mybox"]["mesh"] or True
+    assert registry == first  # the refused add changed nothing
     before = registry["objects"]["mybox"]["mesh"]
     assert main(["assets", "add", "mybox", str(other), "--collision", "convex_hull", "--replace"]) == 0
     after = json.loads((tmp_path / "home" / "custom_objects.json").read_text())["objects"]["mybox"]["mesh"]
