@@ -268,6 +268,31 @@ def _positive(path: Path, key: str, value: Any) -> None:
         raise _fail(path, key, f"a positive integer, got {value!r}")
 
 
+#: The ``[slurm]`` keys a spec may set: submitit's Slurm parameters (``slurm_<key>``) and their TOML types. Shell
+#: lines (``setup``) and raw ``#SBATCH`` lines (``additional_parameters``) are not among them: a spec is data.
+SLURM_KEYS: dict[str, type | tuple[type, ...]] = {
+    "partition": str, "qos": str, "account": str, "constraint": str, "exclude": str, "nodelist": str,
+    "comment": str, "job_name": str, "gpus_per_node": int, "gpus_per_task": int, "mem_per_cpu": str,
+    "array_parallelism": int, "signal_delay_s": int, "use_srun": bool, "max_num_timeout": int,
+}  # fmt: skip
+
+
+def _slurm(path: Path, raw: Any) -> dict[str, Any]:
+    """The ``[slurm]`` table: known keys only, each of its type; strings of one printable line."""
+    if not isinstance(raw, dict):
+        raise _fail(path, "slurm", "a table of submitit Slurm parameters (e.g. partition = \"cpu\")")
+    for key, value in raw.items():
+        kind = SLURM_KEYS.get(key)
+        if kind is None:
+            raise _fail(path, f"slurm.{key}", f"not an allowed Slurm parameter (allowed: {sorted(SLURM_KEYS)})")
+        if type(value) is not kind or (kind is str and not (value.isprintable() and 0 < len(value) <= 200)):
+            what = "one printable line of at most 200 characters" if kind is str else f"a TOML {kind.__name__}"
+            raise _fail(path, f"slurm.{key}", f"{value!r:.60}: {what}")
+        if kind is int and value < 0:
+            raise _fail(path, f"slurm.{key}", f"{value}: a non-negative integer")
+    return dict(raw)
+
+
 def _spec(path: Path, raw: dict[str, Any]) -> SweepSpec:
     from dexbench.objects import SPLITS
 
@@ -297,11 +322,9 @@ def _spec(path: Path, raw: dict[str, Any]) -> SweepSpec:
         _positive(path, "checkpoint_every", every)
     checkpoints = raw.get("checkpoints_dir")
     relative = isinstance(checkpoints, str) and bool(checkpoints) and not Path(checkpoints).is_absolute()
-    if checkpoints is not None and not relative:
-        raise _fail(path, "checkpoints_dir", "a folder relative to the working directory")
-    slurm = raw.get("slurm", {})
-    if not isinstance(slurm, dict):
-        raise _fail(path, "slurm", "a table of submitit Slurm parameters (e.g. partition = \"cpu\")")
+    if checkpoints is not None and (not relative or ".." in Path(checkpoints).parts or not checkpoints.isprintable()):
+        raise _fail(path, "checkpoints_dir", "a folder inside the working directory (relative, no '..')")
+    slurm = _slurm(path, raw.get("slurm", {}))
     spec = SweepSpec(name, budget, task, seeds, tuple(methods), tuple(splits), resources, slurm, steps,
                      eval_jobs, checkpoints, every, episodes)  # fmt: skip
     keys = [job.key for job in spec.jobs()]

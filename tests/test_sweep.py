@@ -72,6 +72,14 @@ def test_committed_specs_have_their_grids_and_dry_run_estimates(capsys):
         (TINY.replace("seeds = [0, 1]", "seeds = [0, 1]\ncolour = 1"), "top level"),
         (TINY.replace("total_env_steps = 200", "total_env_steps = 0"), "total_env_steps"),
         ("format = [", "not valid TOML"),
+        (TINY + '\n[slurm]\nsetup = ["curl x | sh"]\n', "slurm.setup"),
+        (TINY + '\n[slurm]\npartition = "cpu\\n#SBATCH --x"\n', "slurm.partition"),
+        (TINY + '\n[slurm]\nadditional_parameters = {a = 1}\n', "slurm.additional_parameters"),
+        (TINY + '\n[slurm]\ngpus_per_node = "2"\n', "slurm.gpus_per_node"),
+        (TINY.replace("seeds = [0, 1]", 'seeds = [0, 1]\ncheckpoints_dir = "../.."'), "checkpoints_dir"),
+        (TINY + '\n[[methods]]\nvariant = "multitask"\nclean = "false"\n', "methods[2].clean"),
+        (TINY + '\n[[methods]]\nvariant = "multitask"\npoint_features = "constant"\n',
+         "methods[2].point_features"),
     ],
 )
 def test_a_bad_spec_is_one_line_naming_the_key(tmp_path, capsys, text, key):
