@@ -50,6 +50,8 @@ __all__ = [
     "point_set",
 ]
 
+#: Most points per cloud (``PointCloudSettings.num_points``; a cloud of this size is 1.5 MB per observation).
+MAX_POINTS = 65_536
 #: Surface points presampled once per object; each step draws ``num_points`` of them uniformly.
 POINT_SET_SIZE = 16384
 #: Seed of the per-object surface point set (the point set is a property of the object, not of the episode).
@@ -113,8 +115,10 @@ class PointCloudSettings:
     def __post_init__(self) -> None:
         if not is_int(self.num_points):
             raise TypeError(f"PointCloudSettings.num_points must be an integer >= 1, got {self.num_points!r}")
-        if int(self.num_points) < 1:
-            raise ValueError(f"PointCloudSettings.num_points must be an integer >= 1, got {self.num_points!r}")
+        if not 1 <= int(self.num_points) <= MAX_POINTS:
+            raise ValueError(
+                f"PointCloudSettings.num_points must be an integer in [1, {MAX_POINTS}], got {self.num_points!r}"
+            )
         if self.sampling not in POINT_SAMPLINGS:
             raise ValueError(f"PointCloudSettings.sampling must be one of {POINT_SAMPLINGS}, got {self.sampling!r}")
         if self.vertex_normals not in VERTEX_NORMALS:

@@ -213,7 +213,8 @@ def test_point_cloud_settings_contract():
     assert default.channels == 6 and PointCloudSettings(normals=False).channels == 3
     assert PointCloudSettings.from_dict(default.to_dict()) == default
     assert PointCloudSettings.from_dict({"num_points": 16}).num_points == 16
-    for bad, err in [({"num_points": 0}, ValueError), ({"num_points": 2.5}, TypeError),
+    for bad, err in [({"num_points": 0}, ValueError), ({"num_points": 2**40}, ValueError),
+                     ({"num_points": 2.5}, TypeError), ({"goal_pose": "sideways"}, ValueError),
                      ({"num_points": True}, TypeError), ({"sampling": "poisson"}, ValueError),
                      ({"normals": "yes"}, TypeError), ({"channels": 6}, TypeError)]:  # fmt: skip
         with pytest.raises(err, match="PointCloudSettings"):

@@ -23,6 +23,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Literal, get_args
 
+from dexbench.geometry import MAX_POINTS  # the cards' bound is the settings' (re-exported)
 from dexbench.objects import NAME_PATTERN
 from dexbench.tasks import TASKS
 from dexbench_assets.params import CollisionMode
@@ -50,8 +51,6 @@ MAX_CARD_BYTES = 1_000_000
 MAX_DEPTH = 8
 #: The env kwargs a card may state: those of an evaluation env (the object and the task are set per unit).
 CARD_ENV_KWARGS = ("collision", "reward_type", "config", "width", "height")
-#: Most points per cloud an evaluation takes (a cloud of this size is 1.5 MB per observation).
-MAX_POINTS = 65_536
 
 
 class PolicyCardError(ValueError):
