@@ -32,6 +32,8 @@ CLOUD_KINDS: tuple[str, ...] = ("surface", "original")
 #: ``constant`` (the architecture control: a constant point feature, no clouds observed).
 POINT_FEATURES: tuple[str, ...] = ("encoder", "cached", "constant")
 DEVICES = ("auto", "cpu", "cuda")
+#: Most parallel envs of a run (the paper's: 425), checked before any env is built.
+MAX_NUM_ENVS = 4096
 
 
 @dataclass(frozen=True)
@@ -156,6 +158,8 @@ class TrainConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
+        if self.num_envs > MAX_NUM_ENVS:
+            raise ValueError(f"num_envs ({self.num_envs:,}) must be at most {MAX_NUM_ENVS:,} parallel envs")
         if self.num_envs % n_objects:
             raise ValueError(f"num_envs ({self.num_envs}) must be a multiple of the object count ({n_objects})")
         if self.rollouts_per_cycle % self.num_envs:

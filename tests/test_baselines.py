@@ -448,6 +448,8 @@ def test_bad_numbers_are_usage_errors(argv, capsys):
     (["train", "multitask", "--objects", "cube", "cube"], "twice"),
     (["train", "oracle", "--object", "no_such_object"], "no_such_object"),
     (["train", "multitask", "--objects", "cube", "dice", "--num-envs", "3"], "num_envs"),
+    (["train", "multitask", "--objects", "cube", "--num-envs", "100000000"], "at most 4,096"),
+    (["train", "geometry", "--objects", "cube", "--budget", "lite2", "--finetune", "--encoder", "x.pt"], "finetune"),
 ])  # fmt: skip
 def test_bad_inputs_fail_before_any_work(argv, needle, tmp_path, capsys, monkeypatch):
     import baselines.train
