@@ -120,6 +120,9 @@ else
   step "dexbench train without the train extra: one line, exit 2" 2 \
     "err.strip().count(chr(10)) == 0 and 'pip install \"dexbench[train]\"' in err and 'Traceback' not in err" -- \
     dexbench train oracle --object "$OBJ"
+  step "dexbench train --help without the train extra: the install hint, exit 2" 2 \
+    "'pip install \"dexbench[train]\"' in err and 'unrecognized' not in err" -- \
+    dexbench train --help
 fi
 
 if [ ${#failed[@]} -gt 0 ]; then

@@ -373,10 +373,14 @@ def _add_leaderboard_parser(sub: argparse._SubParsersAction) -> None:
 
 
 # ----------------------------------------------------------------------------------------- plugins
-def _add_plugins(sub: argparse._SubParsersAction) -> None:
-    """Let each ``dexbench.commands`` entry point add its subcommand; a missing extra gets a clear stub."""
+def _add_plugins(sub: argparse._SubParsersAction) -> set[str]:
+    """Let each ``dexbench.commands`` entry point add its subcommand; a missing extra gets a clear stub.
+
+    Returns the names of the stubs (whatever follows one, ``--help`` included, gets the install hint).
+    """
     from importlib.metadata import entry_points
 
+    stubs = set()
     for ep in entry_points(group=PLUGIN_GROUP):
         if ep.name in sub.choices:
             continue
@@ -387,6 +391,8 @@ def _add_plugins(sub: argparse._SubParsersAction) -> None:
                                   add_help=False)  # fmt: skip
             stub.add_argument("rest", nargs=argparse.REMAINDER)
             stub.set_defaults(func=_missing_extra, plugin=ep.name)
+            stubs.add(ep.name)
+    return stubs
 
 
 def _missing_extra(args: argparse.Namespace) -> int:
@@ -405,7 +411,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_assets_parser(sub)
     _add_eval_parser(sub)
     _add_leaderboard_parser(sub)
-    _add_plugins(sub)
+    parser.dexbench_missing_plugins = _add_plugins(sub)
     return parser
 
 
@@ -468,7 +474,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def _main(argv: Sequence[str] | None, interrupts: _Interrupts) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    stubs = getattr(parser, "dexbench_missing_plugins", set())
+    if argv and argv[0] in stubs:  # `dexbench train --help` without the extra: the hint, not argparse's error
+        return _missing_extra(argparse.Namespace(plugin=argv[0]))
+    args = parser.parse_args(argv)
     args.argv = argv
     from dexbench.eval.policy import PolicyError
     from dexbench.objects import UnknownObjectError

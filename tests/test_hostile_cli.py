@@ -110,8 +110,9 @@ def test_train_without_extra_is_one_line(monkeypatch, capsys):
 
     missing = EntryPoint("train", "dexbench_no_such_plugin.cli:register", "dexbench.commands")
     monkeypatch.setattr("importlib.metadata.entry_points", lambda **kw: [missing])
-    code, _, err = _run(["train", "oracle", "--object", "cube"], capsys)
-    assert code == 2 and err == 'dexbench train needs the training extra: pip install "dexbench[train]"\n'
+    for argv in (["train", "oracle", "--object", "cube"], ["train", "--help"], ["train"]):
+        code, _, err = _run(argv, capsys)
+        assert code == 2 and err == 'dexbench train needs the training extra: pip install "dexbench[train]"\n', argv
 
 
 def test_version(capsys):
