@@ -152,6 +152,15 @@ def test_dash_writes_to_stdout(tmp_path, capsys):
     assert code == 0, err  # the one leaderboard file a command is meant to write
 
 
+def test_no_command_writes_inside_the_installed_package(capsys):
+    import dexbench
+
+    own = Path(dexbench.__file__).parent / "eval" / "schema.json"
+    before = own.read_bytes()
+    code, _, err = _run(["leaderboard", "schema", "--out", str(own)], capsys)
+    assert code == 2 and "inside the installed dexbench package" in err and own.read_bytes() == before
+
+
 @needs_meshes
 def test_eval_out_dash_prints_the_result(capsys):
     code, out, err = _run([*BASE, "--policy", "zero", "--out", "-"], capsys)

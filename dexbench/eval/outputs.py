@@ -3,7 +3,8 @@
 A result or table is written atomically (a temporary file renamed over the target), which would replace
 whatever the target is. So a target must be a regular file or not exist yet; it may not be a link, a device,
 a FIFO or a socket, nor one of the command's own inputs (a policy's model file, card or code), nor a file of
-a leaderboard's own data (``entries/``, ``reported/``, ``schema.json``). ``-`` writes to standard output.
+a leaderboard's own data (``entries/``, ``reported/``, ``schema.json``), nor inside the installed packages
+(``dexbench``, ``dexbench_assets``: their own schema and manifests). ``-`` writes to standard output.
 """
 
 from __future__ import annotations
@@ -44,6 +45,21 @@ def leaderboard_data_of(out: Path) -> Path | None:
     return None
 
 
+def _package_of(out: Path) -> Path | None:
+    """The installed package folder (``dexbench``, ``dexbench_assets``: their schema and manifests) of ``out``."""
+    import importlib.util
+
+    target = out.parent.resolve() / out.name
+    for name in ("dexbench", "dexbench_assets"):
+        spec = importlib.util.find_spec(name)
+        if spec is None or not spec.submodule_search_locations:
+            continue
+        for location in spec.submodule_search_locations:
+            if Path(location).resolve() in target.parents:
+                return Path(location).resolve()
+    return None
+
+
 def check_out_path(out: str | os.PathLike[str], flag: str = "--out", *, inputs: Iterable[Path] = (),
                    allow: Iterable[Path] = ()) -> None:  # fmt: skip
     """Refuse an output path whose replacement would destroy something (see the module doc); ``-`` is fine.
@@ -77,6 +93,10 @@ def check_out_path(out: str | os.PathLike[str], flag: str = "--out", *, inputs: 
     for path in inputs:
         if st is not None and Path(path).exists() and _same_file(out, Path(path)):
             raise ValueError(f"{flag} {out} is an input of this command ({path}); give another output path")
+    package = _package_of(out)
+    if package is not None:
+        raise ValueError(f"{flag} {out} is inside the installed {package.name} package ({package}); write "
+                         "somewhere else")  # fmt: skip
     if any(out.parent.resolve() / out.name == Path(a).parent.resolve() / Path(a).name for a in allow):
         return
     board = leaderboard_data_of(out)
