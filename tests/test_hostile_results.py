@@ -155,7 +155,7 @@ def test_dash_writes_to_stdout(tmp_path, capsys):
 def test_no_command_writes_inside_the_installed_package(capsys):
     import dexbench
 
-    own = Path(dexbench.__file__).parent / "eval" / "schema.json"
+    own = Path(dexbench.__file__).parent / "eval" / "result_schema.json"
     before = own.read_bytes()
     code, _, err = _run(["leaderboard", "schema", "--out", str(own)], capsys)
     assert code == 2 and "inside the installed dexbench package" in err and own.read_bytes() == before
