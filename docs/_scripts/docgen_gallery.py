@@ -137,7 +137,7 @@ def _render_object(name: str, settings: GallerySettings, rollout: bool, timing: 
     return facts
 
 
-#: The trained policy of the object pages' second rollout: a Lite reference checkpoint (on the Lite settings).
+#: The trained policy of the object pages' second rollout: a Lite v1 reference checkpoint (on Lite v1's settings).
 TRAINED_CHECKPOINT = REPO / "leaderboard" / "checkpoints" / "lite" / "multitask-lite-s0"
 #: The loaded checkpoint, once per build (every object's env has the same spaces).
 _TRAINED_POLICY: list[Any] = []

@@ -45,13 +45,13 @@ def _scores_by_object() -> dict[str, list[list[str]]]:
 
 
 def _trained(fact: dict[str, Any], settings: Any) -> str:
-    """The trained policy's rollout (a Lite reference, on the Lite track's settings), or a line saying there is none."""
+    """The trained policy's rollout (a Lite v1 reference, on its settings), or a line saying there is none."""
     roll = fact.get("trained_rollout")
     if not roll:
         return "This build rendered no trained policy's rollout of this object.\n\n"
     return (f":::{{figure}} /_generated/rollouts/{fact['name']}-lite.webp\n:alt: {fact['name']}, trained policy\n"
-            f":width: {settings.rollout_size}px\n\nThe Lite track's vanilla multi-task reference (`{roll['policy']}`, "
-            f"seed {roll['seed']}) on the Lite settings, a 0.3-0.5 rad turn: final rotation error "
+            f":width: {settings.rollout_size}px\n\nThe Lite track's (version 1) vanilla multi-task reference "
+            f"(`{roll['policy']}`, seed {roll['seed']}) on its settings, a 0.3-0.5 rad turn: final rotation error "
             f"{roll['final_rotation_error']:.2f} rad ({'success' if roll['success'] else 'no success'}).\n:::\n\n")
 
 
