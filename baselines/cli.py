@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from baselines.configs import BUDGETS, CLOUD_KINDS, LITE_ENCODER, encoder_overrides
+from baselines.configs import BUDGETS, CLOUD_KINDS, LITE_ENCODER, POINT_FEATURES, encoder_overrides
 from dexbench_assets import COLLISION_MODES as COLLISIONS
 
 VARIANT_HELP = {"oracle": "single-object DDPG+HER oracle", "multitask": "vanilla multi-task DDPG+HER",
@@ -92,10 +92,14 @@ def register(subparsers: Any) -> None:
         else:
             p.add_argument("--objects", nargs="+", help="training objects (default: the budget's)")
         if variant == "geometry":
-            p.add_argument("--encoder", required=True, help="checkpoint from `dexbench train encoder`")
+            p.add_argument("--encoder", help="checkpoint from `dexbench train encoder` (every point feature but "
+                           "constant needs one)")  # fmt: skip
             p.add_argument("--finetune", action="store_true", help="train the encoder too (the paper's ablation)")
+            p.add_argument("--point-features", choices=POINT_FEATURES, help="the networks' point feature (default: "
+                           "the budget's): the encoder's per batch, cached at collection, or constant (the "
+                           "architecture control, observing no clouds)")  # fmt: skip
         else:
-            p.set_defaults(encoder=None, finetune=False)
+            p.set_defaults(encoder=None, finetune=False, point_features=None)
         p.add_argument("--clean", action="store_true",
                        help="not the original's quirks: each episode stored once, a one-output critic and eval-mode "
                        "PointNet batch norm (geometry); CoACD collision on the paper budget")  # fmt: skip
@@ -146,14 +150,14 @@ def _config(args: argparse.Namespace, n_objects: int) -> Any:
     from baselines.train import budget_config
 
     config = budget_config(args.budget, args.variant, n_objects)
+    if args.clean:  # the budget's clean changes first: a flag below overrides them (--collision on paper --clean)
+        config = BUDGETS[args.budget].clean(config)
     overrides = {"total_env_steps": args.total_env_steps, "collision": args.collision, "device": args.device,
                  "rollouts_per_cycle": args.rollouts_per_cycle, "num_envs": args.num_envs,
                  "replay_ratio": args.replay_ratio, "batch_per_object": args.batch_per_object}  # fmt: skip
     config = config.replace(**{k: v for k, v in overrides.items() if v is not None})
-    if args.clean:
-        config = BUDGETS[args.budget].clean(config)
-        if args.budget == "paper" and args.collision is None:
-            config = config.replace(collision="coacd")
+    if args.point_features is not None:
+        config = config.replace(point_features=args.point_features)
     if args.replay is not None:
         config = config.replace(original_replay=args.replay == "original")
     if args.num_envs is not None and args.rollouts_per_cycle is None and config.rollouts_per_cycle % args.num_envs:

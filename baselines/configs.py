@@ -312,6 +312,7 @@ BUDGETS: dict[str, Budget] = {
         "paper",
         {"oracle": _PAPER, "multitask": _PAPER.replace(total_env_steps=200_000_000),
          "geometry": _PAPER.replace(total_env_steps=200_000_000)},
+        clean_changes={**CLEAN_CHANGES, "collision": "coacd"},  # --clean: dexbench's own geometry too
         description="the original's settings (425 episodes per cycle on 425 envs, replay ratio 22.966, 3 x 768 "
         "networks, buffers 1M per object capped at 1e7, each episode stored 101 times, convex-hull collision): "
         "40M steps per oracle, 200M for multi-task; one GPU "

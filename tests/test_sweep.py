@@ -177,3 +177,32 @@ def test_a_failed_job_is_one_line_naming_it(tmp_path, capsys):
     code = main(["train", "sweep", str(_spec(tmp_path, text)), "--executor", "debug", "--out", str(tmp_path / "o")])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 1 and err[-1].startswith("dexbench train sweep: job geometry-") and "failed" in err[-1], err
+
+
+@pytest.mark.parametrize("budget", ["smoke", "short", "lite", "lite2", "paper"])
+def test_the_cli_and_a_sweep_resolve_the_same_config(budget):
+    """Every budget x variant x clean: ``dexbench train`` and a sweep job train with one config."""
+    import argparse
+
+    from baselines.cli import _config, register
+    from baselines.configs import BUDGETS
+    from baselines.sweep_spec import Job, Method
+
+    parser = argparse.ArgumentParser(prog="dexbench")
+    register(parser.add_subparsers(dest="command", required=True))
+    for variant in ("oracle", "multitask", "geometry"):
+        for clean in (False, True):
+            objects = ("cube",) if variant == "oracle" else ("cube", "mug")
+            which = ["--object", "cube"] if variant == "oracle" else ["--objects", *objects]
+            which += ["--encoder", "e.pt"] if variant == "geometry" else []
+            args = parser.parse_args(["train", variant, "--budget", budget, *which, *(["--clean"] * clean)])
+            method = Method(variant, objects, "x", clean=clean, per_object=variant == "oracle")
+            spec = load_spec(SPECS / "lite.toml")
+            spec = type(spec)(**{**spec.__dict__, "budget": budget, "methods": (method,)})
+            n = None if variant == "oracle" else len(objects)
+            assert spec.config(Job("k", method, objects, 0)) == _config(args, n or 1), (budget, variant, clean)
+            if variant == "geometry":  # the control, both ways
+                args.point_features = "constant"
+                control = Method(variant, objects, "x", clean=clean, point_features="constant")
+                assert spec.config(Job("k", control, objects, 0)) == _config(args, n), (budget, clean)
+    assert BUDGETS["paper"].clean(BUDGETS["paper"].configs["geometry"]).collision == "coacd"
