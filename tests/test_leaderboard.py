@@ -5,6 +5,7 @@ import copy
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -12,7 +13,7 @@ import dexbench
 from dexbench.cli import main
 from dexbench.eval import EvalSettings, MethodInfo, RunRecord, build_result, evaluate
 from dexbench.eval.leaderboard import LeaderboardError, build_table, escape_cell, submit
-from dexbench.eval.validation import ResultValidationError, validate_result
+from dexbench.eval.validation import ResultValidationError, load_result, validate_result
 from dexbench.tasks import get_task
 
 pytestmark = pytest.mark.needs_meshes
@@ -199,3 +200,17 @@ def test_a_past_env_version_validates_but_is_never_ranked(tmp_path, per_object, 
     old["task"]["env_version"] = 0
     with pytest.raises(ResultValidationError, match="v0 does not exist"):
         validate_result(old)
+
+
+def test_the_probability_of_improvement_pairs_objects_by_name():
+    """A valid result may list its objects in any order: the table pairs the same objects either way."""
+    from dexbench.eval.leaderboard import improvement_table
+
+    entries = Path(__file__).resolve().parents[1] / "leaderboard" / "entries"
+    docs = [load_result(entries / f"{name}--lite-v1-test.json")
+            for name in ("vanilla-multi-task-ddpg-her", "geometry-aware-multi-task-clean-ddpg-her")]  # fmt: skip
+    rows = [{"method": d["method"], "splits": {"test": d}} for d in docs]
+    shuffled = copy.deepcopy(docs[1])
+    shuffled["results"] = shuffled["results"][::-1]
+    turned = [rows[0], {"method": shuffled["method"], "splits": {"test": shuffled}}]
+    assert improvement_table(rows) == improvement_table(turned) != ""

@@ -323,6 +323,12 @@ def _ranked_row(
     return "| " + " | ".join(cells) + " |\n"
 
 
+def _by_name(results: list[dict[str, Any]], objects: list[str]) -> list[dict[str, Any]]:
+    """A result's per-object records in the order of ``objects`` (so two results pair the same objects)."""
+    index = {r["object"]: r for r in results}
+    return [index[name] for name in objects]
+
+
 def improvement_table(rows: list[dict[str, Any]]) -> str:
     """Markdown: rliable's probability of improvement P(row > column) on the held-out objects.
 
@@ -334,7 +340,8 @@ def improvement_table(rows: list[dict[str, Any]]) -> str:
     tested = [(row["method"]["name"], row["splits"]["test"]) for row in rows if "test" in row["splits"]]
     if len(tested) < 2:
         return ""
-    scores = {name: score_matrix(doc["results"]) for name, doc in tested}
+    common = sorted(set.intersection(*({r["object"] for r in doc["results"]} for _, doc in tested)))
+    scores = {name: score_matrix(_by_name(doc["results"], common)) for name, doc in tested}  # aligned by name
     names = [escape_cell(name) for name, _ in tested]
     text = ("\nProbability of improvement on the held-out objects, P(row > column) [95% CI] (rliable: per object, "
             "the share of run pairs where the row's run scores higher, ties one half, averaged over objects; "
