@@ -345,6 +345,37 @@ def _results_in_another_order(doc):
                         method=MethodInfo("renamed copy", "scripted"), runs=[RunRecord("q0"), RunRecord("q1")])
 
 
+def test_a_run_copied_as_another_run_is_invalid():
+    doc = synthetic(n_runs=2)
+    for entry in doc["results"]:
+        entry["runs"][1] = {**entry["runs"][0], "run": 1}
+    copied = copy.deepcopy(doc)
+    found = issues(copied)
+    assert any("run 1 repeats run 0" in str(i) for i in found), found
+    for entry in doc["results"]:  # the copy with its episodes in another order is the same run
+        entry["runs"][1]["final_rotation_error"] = entry["runs"][1]["final_rotation_error"][::-1]
+    assert any("run 1 repeats run 0" in str(i) for i in issues(doc))
+
+
+def test_a_resubmission_with_its_episodes_permuted_is_a_duplicate(tmp_path):
+    entries = tmp_path / "entries"
+    entries.mkdir()
+    first = tmp_path / "a.json"
+    first.write_text(json.dumps(synthetic()))
+    submit(first, entries)
+    other = synthetic()
+    for entry in other["results"]:
+        for unit in entry["runs"]:
+            unit["final_rotation_error"] = unit["final_rotation_error"][::-1]
+    other["method"]["name"] = "permuted copy"
+    again = build_result([{k: v for k, v in e.items() if k != "summary"} for e in other["results"]],
+                         EvalSettings(episodes=3, collision="convex_hull"), split="custom",
+                         method=MethodInfo("permuted copy", "scripted"), runs=[RunRecord("q0"), RunRecord("q1")])
+    (tmp_path / "b.json").write_text(json.dumps(again))
+    with pytest.raises(LeaderboardError, match="duplicates"):
+        submit(tmp_path / "b.json", entries)
+
+
 def test_duplicates_in_another_run_order_are_refused(tmp_path):
     entries = tmp_path / "entries"
     entries.mkdir()

@@ -148,10 +148,11 @@ def _entries(entries_dir: Path) -> list[tuple[Path, dict[str, Any]]]:
 
 
 def results_identity(doc: dict[str, Any]) -> Any:
-    """The raw results of a file in a form that ignores run order and object order (what duplicates share)."""
+    """The raw results of a file in a form that ignores run, object and episode order (what duplicates share)."""
 
-    def unit(u: dict[str, Any]) -> tuple[Any, ...]:
-        return (u["episodes"], u["successes"], u["successes_any_step"], u["drops"], tuple(u["final_rotation_error"]))
+    def unit(u: dict[str, Any]) -> tuple[Any, ...]:  # episodes as a multiset: a permutation is the same results
+        return (u["episodes"], u["successes"], u["successes_any_step"], u["drops"],
+                tuple(sorted(u["final_rotation_error"])))  # fmt: skip
 
     return (doc["task"]["family"], tuple(sorted(
         (entry["object"], tuple(sorted(unit(u) for u in entry["runs"]))) for entry in doc["results"])))
