@@ -83,7 +83,9 @@ def _read_registry(path: Path) -> dict[str, Any]:
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
     except RecursionError:  # a document nested too deep for the parser: never an import-time crash
-        raise ValueError(f"{path} is nested too deeply to be a registry; delete it and re-add your custom objects")
+        raise ValueError(
+            f"{path} is nested too deeply to be a registry; delete it and re-add your custom objects"
+        ) from None
     except (OSError, UnicodeDecodeError, ValueError) as err:
         raise ValueError(f"{path} is not valid JSON ({err}); delete it and re-add your custom objects") from err
     if isinstance(data, dict) and data.get("format", REGISTRY_FORMAT) != REGISTRY_FORMAT:

@@ -402,8 +402,8 @@ def rule_timestamp(doc: dict[str, Any]) -> list[Issue]:
 
 
 RULES: tuple[Callable[[dict[str, Any]], list[Issue]], ...] = (
-    rule_versions, rule_objects, rule_split, rule_units, rule_independent_runs, rule_plain_json, rule_text, rule_env, rule_method,
-    rule_timestamp,
+    rule_versions, rule_objects, rule_split, rule_units, rule_independent_runs, rule_plain_json, rule_text, rule_env,
+    rule_method, rule_timestamp,
 )  # fmt: skip
 #: Rules run once the ones above pass (they read what those check).
 LATE_RULES: tuple[Callable[[dict[str, Any]], list[Issue]], ...] = (rule_success_counts,)
