@@ -214,3 +214,17 @@ def test_the_probability_of_improvement_pairs_objects_by_name():
     shuffled["results"] = shuffled["results"][::-1]
     turned = [rows[0], {"method": shuffled["method"], "splits": {"test": shuffled}}]
     assert improvement_table(rows) == improvement_table(turned) != ""
+
+
+def test_declared_training_on_the_held_out_objects_is_never_ranked_on_them():
+    from dexbench.eval.leaderboard import declared_training_issues, is_ranked
+
+    entries = Path(__file__).resolve().parents[1] / "leaderboard" / "entries"
+    doc = load_result(entries / "random--test.json")
+    assert is_ranked(doc)
+    for declared in ("test", "all", ["cube", "dice"]):
+        doc["method"]["training_objects"] = declared
+        assert not is_ranked(doc), declared
+        assert any("evaluated on as held-out" in reason for reason in declared_training_issues(doc)), declared
+    doc["method"]["training_objects"] = "train"
+    assert is_ranked(doc)

@@ -27,6 +27,7 @@ from dexbench.eval.protocol import (
 )
 from dexbench.eval.results import write_json_atomic
 from dexbench.eval.validation import ResultValidationError, load_result, result_task, result_track
+from dexbench.objects import SPLITS
 from dexbench.tasks import DEFAULT_TASK, TASKS
 
 #: The leaderboard folder, relative to the working directory (a checkout's root); entries in ``entries/``.
@@ -77,9 +78,21 @@ def ranked_splits(track: str) -> tuple[str, ...]:
 
 
 def declared_training_issues(doc: dict[str, Any]) -> list[str]:
-    """Why a result's declared training breaks its track's rules (:func:`~dexbench.eval.protocol.training_issues`)."""
+    """Why a result's declared training breaks its track's rules (:func:`~dexbench.eval.protocol.training_issues`).
+
+    Also: a held-out (``test``) result of a method that declares training on any of the objects it was evaluated
+    on is never ranked as held-out.
+    """
     steps = [run["training_env_steps"] for run in doc["runs"]]
-    return training_issues(result_track(doc), doc["method"]["training_objects"], steps)
+    out = training_issues(result_track(doc), doc["method"]["training_objects"], steps)
+    declared = doc["method"]["training_objects"]
+    if doc["task"]["split"] == "test" and declared != "none":
+        trained = set(SPLITS[declared] if isinstance(declared, str) else declared)
+        seen = sorted(trained & {r["object"] for r in doc["results"]})
+        if seen:
+            shown = ", ".join(seen[:3]) + (f" and {len(seen) - 3} more" if len(seen) > 3 else "")
+            out.append(f"declares training on {shown}, which it was evaluated on as held-out")
+    return out
 
 
 def is_ranked(doc: dict[str, Any]) -> bool:
