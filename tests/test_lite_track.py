@@ -145,9 +145,9 @@ def test_a_committed_checkpoint_rescores_exactly(tmp_path):
                      if d["method"]["name"].startswith("vanilla") and d["task"]["split"] == "test")  # fmt: skip
     import mujoco
 
-    if mujoco.__version__ != doc["libraries"]["mujoco"]:
-        pytest.skip(f"the entry was evaluated on mujoco {doc['libraries']['mujoco']}, this is {mujoco.__version__}: "
-                    "exact results need the same engine")  # fmt: skip
+    # Nothing the entry declares skips the re-score: its engine must be the track's, and so must this install's.
+    assert doc["libraries"]["mujoco"] == TRACKS["lite"].mujoco, name
+    assert mujoco.__version__ == TRACKS["lite"].mujoco, f"this install runs mujoco {mujoco.__version__}"
     run = doc["runs"][0]
     objects = [r["object"] for r in doc["results"]][:3]
     out = tmp_path / "rescore.json"
