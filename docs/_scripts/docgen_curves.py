@@ -1,6 +1,6 @@
 """Learning-curve figures from the CSVs committed in ``baselines/results/``: one figure per experiment.
 
-A file ``<experiment>_<method>[_seed<k>].csv`` (and ``lite/<method>-lite-s<k>.csv``) is one training run of
+A file ``<experiment>_<method>[_seed<k>].csv`` (and ``lite/``, ``lite-v2/<method>-lite-s<k>.csv``) is one training run of
 ``method`` in ``experiment``; the methods of an experiment are overlaid in one figure. The line is the mean over
 runs of the smoothed training success; the band is the spread over runs (min to max) when an experiment has several
 runs of a method, and otherwise the smoothing window's standard error (one run: how noisy the per-cycle rate is, not
@@ -22,13 +22,15 @@ EXPERIMENTS = {
     "reduced100k": "Reduced-scale comparison at the original's replay ratio, 100k env steps per method",
     "learning": "Learning check on cube, easy preset: deterministic evaluation every 5,000 env steps",
     "oracle": "Oracle on cube, `short` budget of the previous SB3 trainer (training episodes)",
-    "lite": "Lite track references (`baselines/sweeps/lite.toml`): training success over 3 runs each",
+    "lite": "Lite track, version 1 references (`baselines/sweeps/lite.toml`): training success over 3 runs each",
+    "lite-v2": "Lite track references (`baselines/sweeps/lite2.toml`): training success of each method's runs",
 }
 #: Method labels (stem suffix -> legend entry).
 METHODS = {
     "multitask": "multi-task DDPG+HER",
     "geometry": "geometry-aware (PointNet encoder)",
     "geometry-clean": "geometry-aware, clean (without the original's quirks)",
+    "geometry-clean-constant": "architecture control (the clean geometry network, no clouds)",
     "multitask_replay22966": "multi-task, replay ratio 22.966",
     "check_cube": "DDPG+HER (short preset)",
     "cube_short": "DDPG+HER (SB3)",
@@ -42,8 +44,11 @@ def _runs() -> dict[str, dict[str, list[Path]]]:
         stem = re.sub(r"_seed\d+$", "", path.stem)
         experiment, _, method = stem.partition("_")
         out.setdefault(experiment, {}).setdefault(method or experiment, []).append(path)
-    for path in sorted((CURVES / "lite").glob("*-lite-s*.csv")) if (CURVES / "lite").is_dir() else []:
-        out.setdefault("lite", {}).setdefault(path.stem.rsplit("-lite-", 1)[0], []).append(path)  # <kind>-lite-s<k>
+    for experiment in ("lite", "lite-v2"):  # <kind>-lite-s<k>.csv (a .health.csv beside it is the branch's health)
+        folder = CURVES / experiment
+        for path in sorted(folder.glob("*-lite-s*.csv")) if folder.is_dir() else []:
+            if not path.name.endswith(".health.csv"):
+                out.setdefault(experiment, {}).setdefault(path.stem.rsplit("-lite-", 1)[0], []).append(path)
     return out
 
 
@@ -127,7 +132,8 @@ def gen_curves() -> None:
         fig.savefig(OUT / f"curve_{experiment}.png")
         plt.close(fig)
         title = EXPERIMENTS.get(experiment, experiment)
-        files = ", ".join(f"`baselines/results/{'lite/' if experiment == 'lite' else ''}{name}`" for name in used)
+        folder = f"{experiment}/" if experiment in ("lite", "lite-v2") else ""
+        files = ", ".join(f"`baselines/results/{folder}{name}`" for name in used)
         parts.append(f"### {title}\n\n```{{figure}} /_generated/curve_{experiment}.png\n:alt: learning curves, "
                      f"{title}\n\nFrom {files}.\n```\n")  # fmt: skip
     _write(OUT / "curves.md", "\n".join(parts))
