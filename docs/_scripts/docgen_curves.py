@@ -1,6 +1,6 @@
 """Learning-curve figures from the CSVs committed in ``baselines/results/``: one figure per experiment.
 
-A file ``<experiment>_<method>[_seed<k>].csv`` (and ``lite/``, ``lite-v2/<method>-lite-s<k>.csv``) is one training run of
+A file ``<experiment>_<method>[_seed<k>].csv`` (and ``lite/``, ``lite-v2/<method>-lite-s<k>.csv``) is one run of
 ``method`` in ``experiment``; the methods of an experiment are overlaid in one figure. The line is the mean over
 runs of the smoothed training success; the band is the spread over runs (min to max) when an experiment has several
 runs of a method, and otherwise the smoothing window's standard error (one run: how noisy the per-cycle rate is, not
