@@ -220,7 +220,7 @@ class Budget:
 #: Its geometry: each object is one ``type="mesh"`` geom of the whole mesh (``manipulate_<object>.xml``), which
 #: MuJoCo collides by its convex hull; its buffer stores each episode ``T + 1`` times.
 _PAPER = TrainConfig(total_env_steps=40_000_000, checkpoint_every=1_000_000, collision="convex_hull",
-                     original_replay=True, clouds="original", normalizer_prior=True)  # fmt: skip
+                     original_replay=True, clouds="original", normalizer_prior=True, goal_pose="fixed")  # fmt: skip
 
 #: CPU-sized cycle: 2 whole episodes per cycle (200 env steps) and the paper's replay ratio, networks 3 x 256.
 _SHORT = TrainConfig(

@@ -69,6 +69,8 @@ PAPER_TABLE = [
      "the first recompute_stats), :65-77"),
     ("clouds", "original", "wrappers.py:41-55 (mesh_vert / mesh_normal drawn uniformly), :27-33 (each cloud "
      "normalised on its own), :13 (every env's RandomState(args.seed))"),
+    ("goal_pose", "fixed", "wrappers.py:54-57 (the target geom's xmat), which only gym's render posed: "
+     "gym 0.17.3 robot_env.py:93-94 and hand/manipulate.py:247-256 (_render_callback); reset restores it"),
 ]
 ENCODER_TABLE = [
     ("batch_size", 128, "arguments_pointnet.py:15-16"),
