@@ -196,7 +196,7 @@ def test_eval_and_validate_print_the_track_and_why_unranked(home, tmp_path, caps
 
 def test_eval_without_track_lands_in_the_track_it_was_run_on(home, tmp_path, capsys):
     """Without ``--track``, convex-hull settings (the original's geometry) land in the hull track, not unranked."""
-    from dexbench.eval.protocol import HULL_ENV_KWARGS, LITE_ENV_KWARGS, track_for
+    from dexbench.eval.protocol import HULL_ENV_KWARGS, LITE2_ENV_KWARGS, LITE_ENV_KWARGS, track_for
 
     out = tmp_path / "r.json"
     assert main(["eval", "--policy", "zero", "--objects", "cube", "--collision", "convex_hull", "--episodes", "1",
@@ -206,3 +206,4 @@ def test_eval_without_track_lands_in_the_track_it_was_run_on(home, tmp_path, cap
     assert json.loads(out.read_text())["track"] == "hull"
     assert track_for(HULL_ENV_KWARGS, "rotate") == "hull" and track_for({"collision": "coacd"}, "rotate") == "full"
     assert track_for(LITE_ENV_KWARGS, "rotate") == "lite" and track_for(LITE_ENV_KWARGS, "reorient") == "full"
+    assert track_for(LITE2_ENV_KWARGS, "rotate") == "lite"  # the current version; v1's settings land there too

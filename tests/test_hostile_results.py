@@ -20,7 +20,7 @@ from dexbench.cli import main
 from dexbench.eval import EvalSettings, MethodInfo, PolicyError, RunRecord, build_result, evaluate
 from dexbench.eval.card import PolicyCard, PolicyCardError
 from dexbench.eval.harness import checked_action, evaluation_identity
-from dexbench.eval.leaderboard import LeaderboardError, build_table, escape_cell, submit
+from dexbench.eval.leaderboard import LeaderboardError, build_sections, build_table, escape_cell, submit
 from dexbench.eval.protocol import episode_seeds
 from dexbench.eval.validation import ResultValidationError, load_result, parse_result, validate_result
 
@@ -345,16 +345,24 @@ def _results_in_another_order(doc):
                         method=MethodInfo("renamed copy", "scripted"), runs=[RunRecord("q0"), RunRecord("q1")])
 
 
-def test_a_run_copied_as_another_run_is_invalid():
-    doc = synthetic(n_runs=2)
-    for entry in doc["results"]:
-        entry["runs"][1] = {**entry["runs"][0], "run": 1}
-    copied = copy.deepcopy(doc)
-    found = issues(copied)
-    assert any("run 1 repeats run 0" in str(i) for i in found), found
-    for entry in doc["results"]:  # the copy with its episodes in another order is the same run
-        entry["runs"][1]["final_rotation_error"] = entry["runs"][1]["final_rotation_error"][::-1]
-    assert any("run 1 repeats run 0" in str(i) for i in issues(doc))
+def test_a_run_copied_as_another_run_is_refused(tmp_path):
+    entries = tmp_path / "entries"
+    entries.mkdir()
+    base = synthetic(n_runs=2)
+    for entry in base["results"]:  # the copy, its episodes in another order: the same run
+        entry["runs"][1] = {**entry["runs"][0], "run": 1,
+                            "final_rotation_error": entry["runs"][0]["final_rotation_error"][::-1]}
+    doc = build_result([{k: v for k, v in e.items() if k != "summary"} for e in base["results"]],
+                       EvalSettings(episodes=3, collision="convex_hull"), split="custom",
+                       method=MethodInfo("copied", "scripted"), runs=[RunRecord("p0"), RunRecord("p1")])
+    path = tmp_path / "a.json"
+    path.write_text(json.dumps(doc))
+    with pytest.raises(LeaderboardError, match="run 1 repeats run 0"):
+        submit(path, entries)
+    assert list(entries.iterdir()) == []
+    (entries / "a.json").write_text(json.dumps(doc))  # placed by hand: the build refuses it too
+    with pytest.raises(LeaderboardError, match="run 1 repeats run 0"):
+        build_sections(entries)
 
 
 def test_a_resubmission_with_its_episodes_permuted_is_a_duplicate(tmp_path):

@@ -167,12 +167,39 @@ def results_identity(doc: dict[str, Any]) -> Any:
         return (u["episodes"], u["successes"], u["successes_any_step"], u["drops"],
                 tuple(sorted(u["final_rotation_error"])))  # fmt: skip
 
-    return (doc["task"]["family"], tuple(sorted(
-        (entry["object"], tuple(sorted(unit(u) for u in entry["runs"]))) for entry in doc["results"])))
+    return (
+        doc["task"]["family"],
+        tuple(sorted((entry["object"], tuple(sorted(unit(u) for u in entry["runs"]))) for entry in doc["results"])),
+    )
 
 
 def _models(doc: dict[str, Any]) -> set[str]:
     return {run["model_sha256"] for run in doc["runs"] if run.get("model_sha256")}
+
+
+def _run_outcome(doc: dict[str, Any], run: int) -> tuple[Any, ...]:
+    """Run ``run``'s raw outcome on every object, by object name, its episodes' final errors as a multiset."""
+    keys = ("episodes", "successes", "successes_any_step", "drops")
+    return tuple(sorted(
+        (entry["object"], tuple(entry["runs"][run][k] for k in keys),
+         tuple(sorted(entry["runs"][run]["final_rotation_error"])))
+        for entry in doc["results"]
+    ))  # fmt: skip
+
+
+def repeated_run(doc: dict[str, Any]) -> str | None:
+    """Why one run of an entry repeats another (a copied run would pass for independent evidence), else ``None``.
+
+    A tiny evaluation may legitimately give two runs the same numbers; an entry for the leaderboard may not.
+    """
+    seen: dict[tuple[Any, ...], int] = {}
+    for run in range(len(doc["runs"])):
+        outcome = _run_outcome(doc, run)
+        if outcome in seen:
+            return (f"run {run} repeats run {seen[outcome]}'s results on every object (a copy, or a deterministic "
+                    "policy evaluated twice: submit it once)")  # fmt: skip
+        seen[outcome] = run
+    return None
 
 
 def duplicate_of(doc: dict[str, Any], others: list[tuple[Path, dict[str, Any]]]) -> tuple[Path, str] | None:
@@ -207,6 +234,9 @@ def submit(path: str | Path, entries_dir: Path | None = None) -> Path:
         raise LeaderboardError(f"{target} exists: method {doc['method']['name']!r} already has an entry on split "
                                f"{doc['task']['split']!r} of task {family!r}, {track} track (remove it first to "
                                "replace it)")  # fmt: skip
+    repeated = repeated_run(doc)
+    if repeated is not None:
+        raise LeaderboardError(f"{path}: {repeated}")
     found = duplicate_of(doc, _entries(entries_dir) if entries_dir.is_dir() else [])
     if found is not None:
         other_path, why = found
@@ -227,6 +257,9 @@ def _check_no_duplicates(docs: list[tuple[Path, dict[str, Any]]]) -> None:
         found = duplicate_of(doc, docs[:k])
         if found is not None:
             raise LeaderboardError(f"{path} duplicates {found[0]}: {found[1]}; remove one of them")
+        repeated = repeated_run(doc)
+        if repeated is not None:
+            raise LeaderboardError(f"{path}: {repeated}; remove it")
 
 
 def engine_notes(docs: list[tuple[Path, dict[str, Any]]]) -> dict[Path, str]:

@@ -172,11 +172,13 @@ def track_for(env_kwargs: dict[str, Any], family: str) -> str:
     """The track whose env settings are exactly ``env_kwargs`` (collision included) and that ranks ``family``.
 
     ``dexbench eval`` without ``--track`` puts a result in the track it was run on: a policy card of the
-    original's geometry lands in ``hull``, not unranked in ``full``. Settings of no track: :data:`DEFAULT_TRACK`.
+    original's geometry lands in ``hull``, not unranked in ``full``; one of a past track version's settings in that
+    track (superseded). Settings of no track: :data:`DEFAULT_TRACK`.
     """
     for name, track in TRACKS.items():
-        if dict(track.env_kwargs) == env_kwargs and track.offers(family):
-            return name
+        settings = [dict(track.env_kwargs), *(dict(past.env_kwargs) for past in track.past)]
+        if env_kwargs in settings and track.offers(family):
+            return name  # a past version's settings land there too, listed as superseded
     return DEFAULT_TRACK
 
 

@@ -213,35 +213,6 @@ def rule_units(doc: dict[str, Any]) -> list[Issue]:
     return issues
 
 
-#: A unit's raw outcome (what two copies of one run share, whatever their run index, digests or order of episodes).
-OUTCOME_KEYS = ("episodes", "successes", "successes_any_step", "drops")
-
-
-def run_outcome(doc: dict[str, Any], run: int) -> tuple[Any, ...]:
-    """Run ``run``'s raw outcome on every object, by object name, its episodes' final errors as a multiset."""
-    return tuple(sorted(
-        (entry["object"], tuple(entry["runs"][run][k] for k in OUTCOME_KEYS),
-         tuple(sorted(entry["runs"][run]["final_rotation_error"])))
-        for entry in doc["results"]
-    ))  # fmt: skip
-
-
-def rule_independent_runs(doc: dict[str, Any]) -> list[Issue]:
-    """No run repeats another: a copied run would pass for independent evidence and narrow the intervals."""
-    seen: dict[tuple[Any, ...], int] = {}
-    issues = []
-    for run in range(len(doc["runs"])):
-        if not doc["results"] or any(len(e["runs"]) != len(doc["runs"]) for e in doc["results"]):
-            return []  # rule_units reports the shape
-        outcome = run_outcome(doc, run)
-        if outcome in seen:
-            issues.append(Issue(f"$.runs[{run}]", "independent training runs", f"run {run} repeats run "
-                                f"{seen[outcome]}'s results on every object (a copy, or a deterministic policy "
-                                "evaluated twice: submit it once)"))  # fmt: skip
-        seen.setdefault(outcome, run)
-    return issues
-
-
 def _unit_issues(unit: dict[str, Any], at: str, episodes: int) -> list[Issue]:
     issues = []
     if unit["episodes"] != episodes:
@@ -402,7 +373,7 @@ def rule_timestamp(doc: dict[str, Any]) -> list[Issue]:
 
 
 RULES: tuple[Callable[[dict[str, Any]], list[Issue]], ...] = (
-    rule_versions, rule_objects, rule_split, rule_units, rule_independent_runs, rule_plain_json, rule_text, rule_env,
+    rule_versions, rule_objects, rule_split, rule_units, rule_plain_json, rule_text, rule_env,
     rule_method, rule_timestamp,
 )  # fmt: skip
 #: Rules run once the ones above pass (they read what those check).
