@@ -132,3 +132,7 @@ def load(path: Path, card: Any, observation_space: spaces.Space, action_space: s
     norm.sum = {k: v.numpy() for k, v in raw["sum"].items()}
     norm.sumsq = {k: v.numpy() for k, v in raw["sumsq"].items()}
     return ActorPolicy(policy, norm)
+
+
+#: ``torch.load(weights_only=True)`` of tensors and plain data: dexbench loads it without ``--trust-policy-code``.
+load.weights_only = True

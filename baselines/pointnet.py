@@ -317,7 +317,7 @@ def save_checkpoint(path: Path, encoder: PointNetEncoder, heads: PretrainHeads, 
 def load_encoder(path: str | Path) -> tuple[PointNetEncoder, dict[str, Any]]:
     """The encoder of a checkpoint and the checkpoint dict; a wrong file gets a clear error."""
     try:
-        ckpt = th.load(path, map_location="cpu", weights_only=False)
+        ckpt = th.load(path, map_location="cpu", weights_only=True)  # tensors and plain data: no code runs
     except (OSError, RuntimeError, EOFError, ValueError, pickle.UnpicklingError) as err:
         raise ValueError(f"{path} is not a readable {CHECKPOINT_FORMAT} checkpoint ({type(err).__name__}); make "
                          "one with `dexbench train encoder`") from None  # fmt: skip

@@ -360,10 +360,16 @@ def train(
         model.save(final)
         write_card(run_dir, variant, objects, config, seed, trainer.env_steps, cloud,
                    {k: meta[k] for k in ("budget", "config", "finetune")}, env_kwargs, task)  # fmt: skip
+        from baselines.checkpoint import export_policy
+
+        export_policy(final, run_dir / POLICY_DIR)  # weights only: dexbench eval loads it without trusting code
     finally:
         env.close()
     return final
 
+
+#: The run folder's weights-only policy checkpoint (actor, normaliser and card; ``baselines.checkpoint``).
+POLICY_DIR = "policy"
 
 #: SB3 logger keys of the ``progress.csv`` columns (``train/`` and ``time/``, as SB3's own algorithms log them).
 SB3_KEYS = {"success_rate": "rollout/success_rate", "actor_loss": "train/actor_loss",
@@ -433,8 +439,13 @@ def _loop(run_dir: Path, trainer: Any, config: TrainConfig, variant: str, fresh_
 
 def eval_command(run_dir: Path, split: str, objects: Sequence[str] | None = None, task: str = "rotate",
                  track: str | None = None) -> str:  # fmt: skip
-    """The ``dexbench eval`` command that puts a trained run on the leaderboard (of ``task``, on ``track``)."""
+    """The ``dexbench eval`` command that puts a trained run on the leaderboard (of ``task``, on ``track``).
+
+    It evaluates the run's weights-only checkpoint (``<run_dir>/policy``), which loads without
+    ``--trust-policy-code``, and writes its result into the working directory.
+    """
     target = f"--objects {' '.join(objects)}" if objects else f"--split {split}"
     on_track = f" --track {track}" if track else ""
-    return (f"dexbench eval --policy {Path(run_dir) / 'model.zip'} --task {task}{on_track} {target} "
-            "--out results/<name>.json")  # fmt: skip
+    name = Path(run_dir).name
+    return (f"dexbench eval --policy {Path(run_dir) / POLICY_DIR} --task {task}{on_track} {target} "
+            f"--out {name}-{objects[0] if objects else split}.json")  # fmt: skip

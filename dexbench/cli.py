@@ -205,6 +205,14 @@ def _add_assets_parser(sub: argparse._SubParsersAction) -> None:
 
 # -------------------------------------------------------------------------------------------- eval
 def _cmd_eval(args: argparse.Namespace) -> int:
+    """``dexbench eval``; ``--trust-policy-code`` holds for the command and its workers only."""
+    from dexbench.eval.policy import trust_policy_code
+
+    with trust_policy_code(args.trust_policy_code):
+        return _eval_command(args)
+
+
+def _eval_command(args: argparse.Namespace) -> int:
     from dexbench.eval import evaluate
     from dexbench.eval.cli_eval import prepare_request, write_request_result
 
@@ -212,6 +220,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     _prepare_eval_assets(request, args)
     per_object = evaluate(request.policies, request.objects, request.settings, jobs=args.jobs,
+                          trust_policy_code=args.trust_policy_code,
                           progress=not args.quiet, progress_file=request.progress_file, isolate=True,
                           step_timeout=args.step_timeout)  # fmt: skip
     write_request_result(request, per_object, time.perf_counter() - start, args.jobs)
@@ -251,6 +260,9 @@ def _add_eval_parser(sub: argparse._SubParsersAction) -> None:
     ev.add_argument("--num-points", type=points_int, help="points per cloud (default: the card's, else 128)")
     ev.add_argument("--jobs", type=positive_int, default=1, help="parallel worker processes (results do not "
                     "depend on it); policies always run in worker processes")  # fmt: skip
+    ev.add_argument("--trust-policy-code", action="store_true", help="allow policy files whose loading runs code "
+                    "from them (a Stable-Baselines3 zip, vecnormalize.pkl, a card loader that is not weights-only); "
+                    "off, only weights-only checkpoints and the built-ins load")  # fmt: skip
     ev.add_argument("--step-timeout", type=seconds, default=DEFAULT_STEP_TIMEOUT, metavar="SECONDS",
                     help=f"longest one policy call may take (default {DEFAULT_STEP_TIMEOUT:g} s; model loading "
                     f"gets {LOAD_TIMEOUT_FACTOR:g} times it)")  # fmt: skip

@@ -478,8 +478,15 @@ def _eval(tmp_path, run):
     """``dexbench eval`` of a run folder: the policy card gives the loader, the observation and the collision."""
     out = tmp_path / f"{run.name}.json"
     args = ["--objects", "cube", "--episodes", "1", "--max-steps", "20", "--out", str(out), "--quiet"]
-    assert main(["eval", "--policy", str(run / "model.zip"), *args]) == 0
-    return load_result(out)
+    assert main(["eval", "--policy", str(run / "policy"), *args]) == 0  # the run's weights-only checkpoint
+    full = tmp_path / f"{run.name}-full.json"
+    assert main(["eval", "--policy", str(run / "model.zip"), *args[:-3], "--out", str(full), "--quiet"]) == 2
+    assert main(["eval", "--policy", str(run / "model.zip"), *args[:-3], "--out", str(full), "--quiet",
+                 "--trust-policy-code"]) == 0  # fmt: skip
+    doc = load_result(out)
+    assert [r["runs"][0]["final_rotation_error"] for r in doc["results"]] == \
+        [r["runs"][0]["final_rotation_error"] for r in load_result(full)["results"]]  # fmt: skip
+    return doc
 
 
 def test_smoke_oracle_multitask_geometry_end_to_end(tmp_path):
@@ -570,7 +577,7 @@ def test_reorient_task_trains_records_its_task_and_evaluates(tmp_path, capsys):
     assert "'reorient'" in capsys.readouterr().err  # resuming it as a rotate run is refused
     out = tmp_path / "reorient.json"
     args = ["--task", "reorient", "--objects", "cube", "--episodes", "1", "--max-steps", "20", "--out", str(out)]
-    assert main(["eval", "--policy", str(run / "model.zip"), *args, "--quiet"]) == 0
+    assert main(["eval", "--policy", str(run / "policy"), *args, "--quiet"]) == 0
     assert load_result(out)["task"]["family"] == "reorient"
 
 

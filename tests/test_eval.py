@@ -106,7 +106,9 @@ def test_sb3_model_zip_policy(tmp_path):
     path = tmp_path / "ddpg.zip"
     model.save(path)
     settings = EvalSettings(episodes=1, max_steps=5, collision="convex_hull")
-    result = evaluate(str(path), ["cube"], settings)
+    with pytest.raises(ValueError, match="--trust-policy-code"):  # a pickle: never loaded without the opt-in
+        evaluate(str(path), ["cube"], settings)
+    result = evaluate(str(path), ["cube"], settings, trust_policy_code=True)
     assert result[0]["runs"][0]["episodes"] == 1
 
 
@@ -464,6 +466,9 @@ class CloudPolicy:
 def load(path, card, observation_space, action_space):
     SEEN.append(("load", str(path), card.loader, sorted(observation_space.spaces)))
     return CloudPolicy()
+
+
+load.weights_only = True  # it reads no pickle: dexbench loads it without --trust-policy-code
 '''
 
 

@@ -113,7 +113,8 @@ def test_eval_out_refuses_its_own_inputs(tmp_path, monkeypatch, capsys, no_work)
     run = tmp_path / "run"
     run.mkdir()
     (run / "model.zip").write_bytes(b"trained weights")
-    code, _, err = _run([*BASE, "--policy", f"sb3:PPO:{run / 'model.zip'}", "--out", str(run / "model.zip")], capsys)
+    code, _, err = _run([*BASE, "--policy", f"sb3:PPO:{run / 'model.zip'}", "--trust-policy-code", "--out",
+                         str(run / "model.zip")], capsys)  # fmt: skip
     assert code == 2 and "input of this command" in err and (run / "model.zip").read_bytes() == b"trained weights"
     (tmp_path / "mypolicy.py").write_text("from hostile_policies import zero as make\n")
     monkeypatch.syspath_prepend(str(tmp_path))

@@ -66,7 +66,7 @@ def _evaluate(model: Path, objects: tuple[str, ...], env_kwargs: dict[str, Any],
         return json.loads(out.read_text())
     kwargs = {k: v for k, v in env_kwargs.items() if k != "collision"}
     settings = EvalSettings(episodes=episodes, collision=env_kwargs["collision"], env_kwargs=kwargs)
-    records = evaluate([str(model)], list(objects), settings, jobs=1)
+    records = evaluate([str(model)], list(objects), settings, jobs=1, trust_policy_code=True)  # this study's runs
     per_object = {r["object"]: [float(e < 0.1) for e in r["runs"][0]["final_rotation_error"]] for r in records}
     out.write_text(json.dumps(per_object) + "\n")
     return per_object

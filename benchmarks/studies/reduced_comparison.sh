@@ -59,7 +59,7 @@ for method in multitask geometry; do
     for which in train heldout; do
         objects=$OBJECTS
         if [ "$which" = heldout ]; then objects=$HELDOUT; fi
-        dexbench eval --policy "$OUT/$method/model.zip" --objects $objects --episodes "$EVAL_EPISODES" --quiet \
+        dexbench eval --policy "$OUT/$method/model.zip" --trust-policy-code --objects $objects --episodes "$EVAL_EPISODES" --quiet \
             --out "$OUT/results/$method-$which.json"
     done
 done

@@ -46,8 +46,8 @@ def one(out: Path, storage: str, seed: int) -> str:
     for split in SPLITS:
         result = out / f"{run.name}-{split}.json"
         if not result.is_file():
-            dexbench("eval", "--policy", str(run / "model.zip"), "--track", "lite", "--split", split, "--jobs", "1",
-                     "--quiet", "--out", str(result), log=log)  # fmt: skip
+            dexbench("eval", "--policy", str(run / "model.zip"), "--trust-policy-code", "--track", "lite", "--split",
+                     split, "--jobs", "1", "--quiet", "--out", str(result), log=log)  # fmt: skip (its own runs)
     return run.name
 
 

@@ -388,6 +388,7 @@ def evaluate(
     *,
     isolate: bool | None = None,
     step_timeout: float | None = DEFAULT_STEP_TIMEOUT,
+    trust_policy_code: bool = False,
 ) -> list[dict[str, Any]]:
     """Evaluate each run's policy on ``objects``; one record per object with its per-run units, in order.
 
@@ -399,8 +400,25 @@ def evaluate(
     ``isolate``: run the policies in worker processes (default: when ``jobs > 1``; ``dexbench eval`` always
     does), where a lost worker is detected (its unit is retried once) and a hung policy is killed.
     ``step_timeout``: seconds one policy call may take (``None``: no limit; in this process the limit needs
-    the main thread and only interrupts Python code).
+    the main thread and only interrupts Python code). ``trust_policy_code``: allow policy files whose loading runs
+    code from them (:mod:`dexbench.eval.policy`, "Trust"); off, only weights-only checkpoints and built-ins load.
     """
+    from dexbench.eval.policy import trust_policy_code as trusting
+
+    with trusting(trust_policy_code):
+        return _evaluate(policies, objects, settings, jobs, progress, progress_file, isolate, step_timeout)
+
+
+def _evaluate(
+    policies: PolicyLike | Sequence[PolicyLike],
+    objects: str | Sequence[str],
+    settings: EvalSettings,
+    jobs: int,
+    progress: Callable[[int, int], None] | bool,
+    progress_file: str | Path | None,
+    isolate: bool | None,
+    step_timeout: float | None,
+) -> list[dict[str, Any]]:
     runs = [policies] if isinstance(policies, str) or not isinstance(policies, Sequence) else list(policies)
     runs = [resolve_policy_spec(p) if isinstance(p, str) else p for p in runs]  # a checkpoint folder: its model
     objects = [objects] if isinstance(objects, str) else list(objects)
@@ -534,8 +552,11 @@ def _run_units(runs: list[PolicyLike], first: str, todo: list[tuple[int, str]], 
             for run, name in todo:
                 yield (run, name), evaluate_unit(runs[run], run, name, settings)
         return
-    tasks: list[tuple[Any, Any]] = [("preflight", ("preflight", runs, first, settings))]
-    tasks += [((run, name), ("unit", runs[run], run, name, settings)) for run, name in todo]
+    from dexbench.eval.policy import code_is_trusted
+
+    trusted = code_is_trusted()  # the opt-in travels with each task: workers come from a long-lived forkserver
+    tasks: list[tuple[Any, Any]] = [("preflight", (trusted, "preflight", runs, first, settings))]
+    tasks += [((run, name), (trusted, "unit", runs[run], run, name, settings)) for run, name in todo]
 
     def label(key: Any) -> str:
         if key == "preflight":
@@ -548,7 +569,9 @@ def _run_units(runs: list[PolicyLike], first: str, todo: list[tuple[int, str]], 
 
 
 def _task(task: tuple[Any, ...]) -> Any:
-    """What a worker runs: the preflight, or one unit."""
-    if task[0] == "preflight":
-        return preflight(*task[1:])
-    return evaluate_unit(*task[1:])
+    """What a worker runs: the preflight, or one unit (under the caller's ``--trust-policy-code``)."""
+    from dexbench.eval.policy import trust_policy_code
+
+    trusted, kind, *args = task
+    with trust_policy_code(trusted):
+        return preflight(*args) if kind == "preflight" else evaluate_unit(*args)

@@ -12,6 +12,14 @@ A policy spec is one of:
 - a plain Stable-Baselines3 model zip (``path/to/model.zip``, or ``sb3:ALGO:path`` to name the algorithm),
   acting deterministically. A ``vecnormalize.pkl`` beside the zip, if present, normalises its observations.
 
+**Trust.** Loading never runs code from a submitted file by default. A card's loader runs without opt-in only when
+it declares itself weights-only (``load.weights_only = True``: tensors and JSON, as the ``dexddpg-actor``
+checkpoints, read with ``torch.load(weights_only=True)``). Every pickle-based path (an SB3 ``model.zip``, whose
+``data`` member is a pickle; a ``vecnormalize.pkl``; a card loader that is not weights-only) is refused with a
+one-line error naming ``--trust-policy-code`` unless that opt-in is given (:func:`trust_policy_code`, or the
+``DEXBENCH_TRUST_POLICY_CODE=1`` environment the CLI flag sets for its workers), as Hugging Face's
+``trust_remote_code``. ``module:factory`` imports the code it names: that is what the spec asks for.
+
 :func:`evaluate <dexbench.eval.evaluate>` also takes a policy object (anything with ``reset()`` and ``act(obs)``)
 when it runs in one process.
 """
@@ -113,6 +121,7 @@ class SB3Policy:
     """A saved Stable-Baselines3 model acting deterministically (optionally with saved VecNormalize stats)."""
 
     def __init__(self, path: Path, algorithm: str | None = None) -> None:
+        _refuse_untrusted(str(path), "a Stable-Baselines3 zip is unpickled to load it")
         self.path = path
         self.model = _load_sb3(path, algorithm)
         self.normalizer = None
@@ -157,6 +166,55 @@ def _load_sb3(path: Path, algorithm: str | None) -> Any:
 
 
 BUILTINS: dict[str, type] = {"random": RandomPolicy, "zero": ZeroPolicy}
+#: The environment variable of the opt-in to pickle-based policy files (``dexbench eval --trust-policy-code``).
+TRUST_ENV = "DEXBENCH_TRUST_POLICY_CODE"
+#: The files a policy folder (a checkpoint) may hold: its weights and its card.
+FOLDER_FILES = frozenset({"model.zip", CARD_FILE})
+
+
+def code_is_trusted() -> bool:
+    """Whether pickle-based policy files may be loaded in this process (``--trust-policy-code``)."""
+    return os.environ.get(TRUST_ENV) == "1"
+
+
+class trust_policy_code:  # noqa: N801 - used as a context manager, like a function
+    """``with trust_policy_code(flag): ...``: pickle-based policy files allowed there iff ``flag`` (then restored)."""
+
+    def __init__(self, trusted: bool = True) -> None:
+        self.trusted, self.previous = bool(trusted), None
+
+    def __enter__(self) -> None:
+        self.previous = os.environ.get(TRUST_ENV)
+        if self.trusted:
+            os.environ[TRUST_ENV] = "1"
+        else:  # an untrusted call is untrusted, whatever a caller or a long-lived worker had set
+            os.environ.pop(TRUST_ENV, None)
+
+    def __exit__(self, *exc: object) -> None:
+        if self.previous is None:
+            os.environ.pop(TRUST_ENV, None)
+        else:
+            os.environ[TRUST_ENV] = self.previous
+
+
+def _refuse_untrusted(spec: str, what: str) -> None:
+    if not code_is_trusted():
+        raise ValueError(f"policy {spec}: {what}, which runs code from the file; evaluate a weights-only checkpoint "
+                         "(dexbench train writes one in its run folder's policy/), or pass --trust-policy-code if "
+                         "you trust the file")  # fmt: skip
+
+
+def _regular_file(path: Path, spec: str) -> None:
+    """Refuse a link, a FIFO, a device or a folder before anything reads or hashes it."""
+    import stat
+
+    try:
+        mode = os.lstat(path).st_mode
+    except FileNotFoundError:
+        return
+    if stat.S_ISLNK(mode) or not stat.S_ISREG(mode):
+        kind = "a symbolic link" if stat.S_ISLNK(mode) else "not a regular file"
+        raise ValueError(f"policy {spec}: {path} is {kind}; a policy's files are regular files")
 
 
 def resolve_policy_spec(spec: str) -> str:
@@ -164,10 +222,17 @@ def resolve_policy_spec(spec: str) -> str:
     from dexbench.eval.card import CARD_FILE
 
     path = Path(spec) if isinstance(spec, str) and spec and spec.isprintable() and len(spec) <= 1000 else None
-    if path is None or not path.is_dir():
+    if path is None or not path.is_dir() or path.is_symlink():
+        if path is not None and path.is_symlink():
+            raise ValueError(f"--policy {spec}: a symbolic link; give the policy folder itself")
         return spec
-    if not ((path / "model.zip").is_file() and (path / CARD_FILE).is_file()):
-        raise ValueError(f"--policy {spec}: a policy folder holds model.zip and {CARD_FILE}; this one does not")
+    names = {p.name for p in path.iterdir()}
+    if names != FOLDER_FILES:
+        extra = sorted(names - FOLDER_FILES)
+        why = f"it also holds {', '.join(extra[:3])}" if extra else "this one does not"
+        raise ValueError(f"--policy {spec}: a policy folder holds exactly model.zip and {CARD_FILE}; {why}")
+    for name in sorted(FOLDER_FILES):
+        _regular_file(path / name, spec)
     return str(path / "model.zip")
 
 
@@ -192,12 +257,18 @@ def load_policy_factory(spec: str) -> PolicyFactory:
 
 
 def _model_factory(path: Path, algorithm: str | None) -> PolicyFactory:
+    _regular_file(path, str(path))
     if not path.is_file():
         raise FileNotFoundError(f"policy model not found: {path}")
+    for name in ("vecnormalize.pkl", CARD_FILE):
+        _regular_file(path.with_name(name), str(path))
     card = card_beside(path) if algorithm is None else None
     if card is not None:
-        policy_loader(card.loader)  # fail now if the card's loader is not installed
+        loader = policy_loader(card.loader)  # fail now if the card's loader is not installed
+        if not getattr(loader, "weights_only", False):
+            _refuse_untrusted(str(path), f"its card's loader {card.loader!r} unpickles the model")
         return _CardFactory(str(path), card.to_dict())
+    _refuse_untrusted(str(path), "a Stable-Baselines3 zip (no policy card) is unpickled to load it")
     return _SB3Factory(str(path), algorithm)
 
 
@@ -313,9 +384,13 @@ def policy_files(spec: str) -> list[Path]:
 
 
 def files_sha256(files: list[Path]) -> str:
-    """sha256 over the names and contents of ``files`` (in order): what a re-run must find unchanged."""
+    """sha256 over the names and contents of ``files`` (in order): what a re-run must find unchanged.
+
+    Only regular files are read (a link or a special file such as ``/proc/self/pagemap`` is refused first).
+    """
     digest = hashlib.sha256()
     for path in files:
+        _regular_file(Path(path), str(path))
         digest.update(f"{path.name}\0".encode())
         with path.open("rb") as fh:
             for chunk in iter(lambda: fh.read(1 << 20), b""):
