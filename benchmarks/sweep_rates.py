@@ -10,6 +10,8 @@ Every rate is computed from a committed measurement, named beside it:
 - the geometry-aware variant with 128-point clouds (``geometry/256/128``, and ``geometry/768/128`` from it: the
   frozen PointNet's pass over every sampled transition dominates the cost, and the wider MLP adds the
   ``multitask/768 - multitask/256`` difference): the reduced-scale run's curve, ``reduced100k_geometry.csv``;
+- the Lite v2 references (``geometry-cached/256/128``, ``geometry-constant/256``): their runs' curves
+  (``baselines/results/lite-v2/*.csv``), each run on one core beside others;
 - ``encoder_core_s_per_sample`` by points per cloud: pre-training seconds per sample of the Lite encoders
   (``baselines/results/lite/encoder-*.json``, 16 points) and of the reduced-scale encoder
   (``baselines/results/reduced/encoder_metrics.json``, 128 points, 30 epochs of 8,500 samples).
@@ -51,6 +53,12 @@ def rates() -> dict[str, object]:
     for row in loop:
         width = 768 if row["size"] == "paper" else 256
         per_step.setdefault(f"{row['variant']}/{width}", 1.0 / row["env_steps_per_cpu_s"])
+    lite2 = RESULTS / "lite-v2"  # the Lite v2 references: the cached point feature and the constant control
+    for pattern, key in (("geometry-clean-lite-s*.csv", "geometry-cached/256/128"),
+                         ("geometry-clean-constant-lite-s*.csv", "geometry-constant/256")):  # fmt: skip
+        runs = sorted(lite2.glob(pattern))
+        if runs:
+            per_step[key] = median(curve_rate(p) for p in runs)
     geometry128 = curve_rate(RESULTS / "reduced100k_geometry.csv")
     per_step["geometry/256/128"] = geometry128
     per_step["geometry/768/128"] = geometry128 + per_step["multitask/768"] - per_step["multitask/256"]
