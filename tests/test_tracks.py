@@ -25,3 +25,16 @@ def test_each_track_admits_its_own_settings_and_supersedes_only_its_past():
         for past in track.past:
             assert past.version < track.version and track.superseded_by(dict(past.env_kwargs)) == past.version
             assert not track.admits(track.episodes, track.max_steps, dict(past.env_kwargs))
+
+
+def test_the_result_line_says_when_the_engine_is_not_the_tracks():
+    import copy
+    import json
+
+    from dexbench.eval.cli_eval import ranking_line
+
+    doc = json.loads((ROOT / "leaderboard" / "entries" / "random--test.json").read_text())
+    assert ranking_line(doc).endswith(": ranked")
+    other = copy.deepcopy(doc)
+    other["libraries"]["mujoco"] = "4.2.0"
+    assert ranking_line(other).endswith("mujoco 4.2.0 (track 4.1.0): does not reproduce the committed entries exactly")

@@ -321,7 +321,16 @@ def ranking_line(doc: dict[str, Any], sources: dict[str, str] | None = None) -> 
     task = doc["task"]
     where = f"track {result_track(doc)} ({result_task(doc).id_prefix} v{task['env_version']}, {task['split']} split)"
     reasons = unranked_reasons(doc, sources)
-    return f"{where}: ranked" if not reasons else f"{where}: unranked: " + "; ".join(reasons)
+    line = f"{where}: ranked" if not reasons else f"{where}: unranked: " + "; ".join(reasons)
+    return line + engine_caveat(doc)
+
+
+def engine_caveat(doc: dict[str, Any]) -> str:
+    """``""``, or what differs from the track's engine or this asset pipeline and what that means."""
+    from dexbench.eval.leaderboard import engine_notes
+
+    note = engine_notes([(Path("result"), doc)])[Path("result")]
+    return f"; {note}: does not reproduce the committed entries exactly" if note else ""
 
 
 def prepare_request(args: argparse.Namespace, objects: tuple[str, ...]) -> EvalRequest:
