@@ -136,6 +136,17 @@ def test_build_outputs(site: Path) -> None:
     assert f"{LANDING_OBJECT}-random.webp" in (site / "index.html").read_text()
 
 
+
+def test_no_flag_is_dash_mangled(site: Path) -> None:
+    """A command pasted from the site runs: no en or em dash where a flag's ``--`` was (Sphinx's smart quotes)."""
+    import re
+
+    mangled = re.compile(r"(?<![\w\u2013\u2014-])[\u2013\u2014][a-z][a-z-]+")
+    bad = {str(page.relative_to(site)): found[:3] for page in site.rglob("*.html")
+           if (found := mangled.findall(page.read_text(encoding="utf-8")))}  # fmt: skip
+    assert not bad, f"dash-mangled flags: {bad}"
+
+
 @pytest.fixture(scope="module")
 def server(site: Path):
     """Serve the built site on 127.0.0.1 (an ephemeral port) from a thread."""

@@ -177,6 +177,41 @@ def _models(doc: dict[str, Any]) -> set[str]:
     return {run["model_sha256"] for run in doc["runs"] if run.get("model_sha256")}
 
 
+#: The folder the generated reproduce commands write into (each command creates it first).
+REPRODUCE_DIR = "reproduce"
+
+
+def reproduce_command(name: str, doc: dict[str, Any]) -> str | None:
+    """The shell commands that re-run entry ``name`` from its fields, or ``None`` when flags cannot express it.
+
+    Generated, never taken from the entry's recorded ``evaluation.command`` (free text the submitter wrote): the
+    runs' policies, the task, the track and the split (or the objects) and, where they differ from the track's,
+    the episodes, steps and collision. Env settings other than the collision are not flags: such an entry (a past
+    track version's, say) is re-run from its policy cards, or not at all for built-in policies.
+    """
+    import shlex
+
+    ev, track = doc["evaluation"], TRACKS[result_track(doc)]
+    kwargs = dict(ev["env_kwargs"])
+    collision = kwargs.pop("collision", None)
+    cards = all(run["policy"] not in ("random", "zero") for run in doc["runs"])
+    if kwargs and not cards and kwargs != {k: v for k, v in track.env_kwargs.items() if k != "collision"}:
+        return None
+    argv = ["dexbench", "eval", "--task", doc["task"]["family"], "--track", track.name]
+    split = doc["task"]["split"]
+    argv += ["--objects", *[r["object"] for r in doc["results"]]] if split == "custom" else ["--split", split]
+    for run in doc["runs"]:
+        argv += ["--policy", run["policy"]]
+    if ev["episodes_per_object"] != track.episodes:
+        argv += ["--episodes", str(ev["episodes_per_object"])]
+    if ev["max_steps"] != track.max_steps:
+        argv += ["--max-steps", str(ev["max_steps"])]
+    if collision is not None and collision != track.env_kwargs.get("collision"):
+        argv += ["--collision", collision]
+    argv += ["--method-name", doc["method"]["name"], "--out", f"{REPRODUCE_DIR}/{name}"]
+    return f"mkdir -p {REPRODUCE_DIR}\n" + " ".join(shlex.quote(a) for a in argv)
+
+
 def _run_outcome(doc: dict[str, Any], run: int) -> tuple[Any, ...]:
     """Run ``run``'s raw outcome on every object, by object name, its episodes' final errors as a multiset."""
     keys = ("episodes", "successes", "successes_any_step", "drops")

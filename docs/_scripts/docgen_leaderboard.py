@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
-import json
+from docgen_common import OUT, REPO, _write
 
-from docgen_common import OUT, REPO, _table, _write
-
-from dexbench.eval.leaderboard import TABLE_NOTE, build_sections, escape_cell, table_key, table_title
+from dexbench.eval.leaderboard import (
+    TABLE_NOTE,
+    build_sections,
+    escape_cell,
+    reproduce_command,
+    table_key,
+    table_title,
+)
 from dexbench.eval.protocol import TRACKS
 from dexbench.eval.validation import load_result
 from dexbench.tasks import TASKS
@@ -24,10 +29,7 @@ def gen_leaderboard() -> None:
     _write(OUT / "leaderboard_table.md", TABLE_NOTE + "".join(
         f"## {heading}\n\n:::{{container}} leaderboard-table\n{body}:::\n\n" for _, heading, body in sections))
     entries = leaderboard_entries()
-    # Every cell from a file is escaped (a command is free text: a code span would let a backtick end it).
-    rows = [[f"`{escape_cell(p.name)}`", escape_cell(json.loads(p.read_text())["evaluation"]["command"], 4000)]
-            for p in sorted((REPO / "leaderboard" / "entries").glob("*.json"))]  # fmt: skip
-    _write(OUT / "leaderboard_commands.md", _table(["entry", "command"], rows) if rows else "No entries yet.\n")
+    _write(OUT / "leaderboard_commands.md", _reproduce_commands())
     methods = sorted({e["method"]["name"] for e in entries})
     if not entries:
         note = ("```{note}\nThere are no entries in `leaderboard/entries/` yet: every table below is empty. "
@@ -39,6 +41,26 @@ def gen_leaderboard() -> None:
         note = f"{len(entries)} entr{'y' if len(entries) == 1 else 'ies'} from {len(methods)} method(s): {per}.\n"
     _write(OUT / "leaderboard_note.md", note)
     _write(OUT / "success_figure.md", _success_figure(entries))
+
+
+def _reproduce_commands() -> str:
+    """Per entry: the commands that re-run it, generated from its fields, in a code block that pastes as it is.
+
+    The entry's recorded command (free text) is shown after it as a literal block, for the record only.
+    """
+    parts = []
+    for path in sorted((REPO / "leaderboard" / "entries").glob("*.json")):
+        doc = load_result(path)
+        command = reproduce_command(path.name, doc)
+        parts.append(f"**`{escape_cell(path.name)}`**\n")
+        if command is None:
+            parts.append("Its env settings are not flags and its policies have no cards: it is not re-run by a "
+                         "command (see its `evaluation.env_kwargs`).\n")  # fmt: skip
+        else:
+            parts.append(f"```bash\n{command}\n```\n")
+        recorded = doc["evaluation"]["command"].replace("\n", " ")[:4000]
+        parts.append(f"Recorded with the entry (not run here):\n\n```text\n{recorded}\n```\n")
+    return "\n".join(parts) if parts else "No entries yet.\n"
 
 
 #: At most this many objects per panel of a success chart (each label stays legible in the page column).
