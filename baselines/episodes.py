@@ -140,8 +140,14 @@ class EpisodeReplay:
                     raise ValueError(f"{path}: {key} has shape {data[key].shape}, this run needs "
                                      f"{self.arrays[key].shape}; resume with the same config")  # fmt: skip
                 self.arrays[key][...] = data[key]
-            self.sizes[...] = data["sizes"]
-            self.rng.bit_generator.state = ast.literal_eval(bytes(data["rng"]).decode())
+            sizes = np.asarray(data["sizes"])
+            if sizes.shape != self.sizes.shape or sizes.min() < 0 or sizes.max() > self.episodes:
+                raise ValueError(f"{path}: episode counts {sizes.tolist()[:4]} do not fit this buffer")
+            self.sizes[...] = sizes
+            state = ast.literal_eval(bytes(data["rng"]).decode())
+            if not isinstance(state, dict):
+                raise ValueError(f"{path}: the sampler state is not a generator state")
+            self.rng.bit_generator.state = state
 
 
 def sample_new_episodes(

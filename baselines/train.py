@@ -12,6 +12,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
+import re
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -218,10 +219,36 @@ def _checkpoint(run_dir: Path, trainer: Any) -> None:
         (ckpt / name).unlink(missing_ok=True)
 
 
+#: The files ``state.json`` may name: those the trainer writes, inside ``checkpoints/``.
+CHECKPOINT_NAMES = {"model": re.compile(r"latest(-\d{1,12})?\.zip"), "replay": re.compile(r"replay(-\d{1,12})?\.npz")}
+
+
+def read_state(ckpt: Path) -> dict[str, Any]:
+    """``checkpoints/state.json``, every field checked; a damaged one is a one-line ``ValueError`` naming it."""
+    path = ckpt / "state.json"
+    if not path.is_file():
+        return {}
+    try:
+        state = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError) as err:
+        raise ValueError(f"{path} is damaged ({type(err).__name__}); remove the run folder's checkpoints/ to start "
+                         "afresh") from None  # fmt: skip
+    if not isinstance(state, dict):
+        raise ValueError(f"{path} is not a checkpoint state (a JSON object)")
+    for key in ("env_steps", "cycles"):
+        value = state.get(key)
+        if type(value) is not int or not 0 <= value <= 10**13:
+            raise ValueError(f"{path}: {key} must be a non-negative integer, got {value!r:.40}")
+    for key, pattern in CHECKPOINT_NAMES.items():
+        name = state.get(key, "latest.zip" if key == "model" else "replay.npz")
+        if not isinstance(name, str) or not pattern.fullmatch(name):
+            raise ValueError(f"{path}: {key} must name a file the trainer writes in checkpoints/, got {name!r:.60}")
+    return state
+
+
 def _checkpoint_files(ckpt: Path) -> dict[str, str]:
     """The model and episode files ``state.json`` names (a checkpoint written before it named them: fixed names)."""
-    path = ckpt / "state.json"
-    state = json.loads(path.read_text()) if path.is_file() else {}
+    state = read_state(ckpt)
     return {"model": state.get("model", "latest.zip"), "replay": state.get("replay", "replay.npz")}
 
 
@@ -244,15 +271,23 @@ def _resume(run_dir: Path, trainer: Any, log: Callable[[str], None]) -> bool:
         log(f"no checkpoint in {ckpt}; starting fresh")
         return False
     files = _checkpoint_files(ckpt)
-    loaded = DexDDPG.load(ckpt / files["model"], env=trainer.env, device=trainer.device)
+    try:
+        loaded = DexDDPG.load(ckpt / files["model"], env=trainer.env, device=trainer.device)
+    except Exception as err:  # noqa: BLE001 - any damage of the run's own checkpoint is one line
+        raise ValueError(f"{ckpt / files['model']} cannot be resumed ({type(err).__name__}); remove the run "
+                         "folder's checkpoints/ to start afresh") from None  # fmt: skip
     trainer.model.policy.load_state_dict(loaded.policy.state_dict())
     trainer.model.actor.optimizer.load_state_dict(loaded.actor.optimizer.state_dict())
     trainer.model.critic.optimizer.load_state_dict(loaded.critic.optimizer.state_dict())
     trainer.model.normalizer = loaded.normalizer
     trainer.model.feature_normalizer = getattr(loaded, "feature_normalizer", None)
-    trainer.replay.load(ckpt / files["replay"])
-    state = json.loads((ckpt / "state.json").read_text())
-    trainer.env_steps, trainer.cycles = int(state["env_steps"]), int(state["cycles"])
+    try:
+        trainer.replay.load(ckpt / files["replay"])
+    except (OSError, ValueError, KeyError, SyntaxError, TypeError, EOFError) as err:
+        raise ValueError(f"{ckpt / files['replay']} cannot be resumed ({str(err).splitlines()[0][:120] or err!r}); "
+                         "remove the run folder's checkpoints/ to start afresh") from None  # fmt: skip
+    state = read_state(ckpt)
+    trainer.env_steps, trainer.cycles = state["env_steps"], state["cycles"]
     _truncate_progress(run_dir / "progress.csv", trainer.cycles)
     _truncate_progress(run_dir / "health.csv", trainer.cycles)
     trainer.model.num_timesteps = trainer.env_steps

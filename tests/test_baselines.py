@@ -529,6 +529,31 @@ def test_resume_continues_and_a_used_run_dir_is_refused(tmp_path, capsys):
     assert len(sb3) == 1 + 2 and "rollout/success_rate" in sb3[0] and "time/total_timesteps" in sb3[0]
 
 
+@pytest.mark.parametrize(("change", "needle"), [
+    ({"model": "../../victim.zip"}, "a file the trainer writes"),
+    ({"replay": "/etc/passwd"}, "a file the trainer writes"),
+    ({"env_steps": -5}, "non-negative integer"),
+    ({"cycles": "2"}, "non-negative integer"),
+    (None, "damaged"),
+])  # fmt: skip
+def test_a_damaged_resume_state_is_one_line_and_deletes_nothing(tmp_path, capsys, change, needle):
+    run = tmp_path / "run"
+    base = ["train", "oracle", "--object", "cube", "--run-dir", str(run), "--no-progress"]
+    assert _train_cli([*base, "--total-env-steps", "200"]) == 0
+    victim = tmp_path / "victim.zip"
+    victim.write_text("someone else's file")
+    state = run / "checkpoints" / "state.json"
+    if change is None:
+        state.write_text('{"env_steps": ')
+    else:
+        state.write_text(json.dumps({**json.loads(state.read_text()), **change}))
+    capsys.readouterr()
+    assert _train_cli([*base, "--total-env-steps", "400", "--resume"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert needle in err and len(err.splitlines()) == 1 and "Traceback" not in err, err
+    assert victim.read_text() == "someone else's file"
+
+
 def test_run_folder_is_versioned_and_checked_on_resume(tmp_path, capsys):
     from baselines.run_folder import RUN_FORMAT
 
