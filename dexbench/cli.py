@@ -206,10 +206,21 @@ def _add_assets_parser(sub: argparse._SubParsersAction) -> None:
 # -------------------------------------------------------------------------------------------- eval
 def _cmd_eval(args: argparse.Namespace) -> int:
     """``dexbench eval``; ``--trust-policy-code`` holds for the command and its workers only."""
+    import filelock
+
+    from dexbench.eval.outputs import is_stdout, path_lock
     from dexbench.eval.policy import trust_policy_code
 
     with trust_policy_code(args.trust_policy_code):
-        return _eval_command(args)
+        if is_stdout(args.out):
+            return _eval_command(args)
+        try:
+            with path_lock(args.out):  # one writer per result file: a second eval with this --out fails at once
+                return _eval_command(args)
+        except filelock.Timeout:
+            print(f"dexbench: error: --out {args.out}: another dexbench eval is writing it now; wait for it to "
+                  "finish (a re-run then resumes) or choose another --out", file=sys.stderr)  # fmt: skip
+            return 2
 
 
 def _eval_command(args: argparse.Namespace) -> int:

@@ -770,3 +770,36 @@ def test_a_stale_registry_entry_warns_once_in_one_line(tmp_path):
                           capture_output=True, text=True, timeout=120)  # fmt: skip
     lines = [line for line in proc.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and "gone" in lines[0], proc.stderr
+
+
+def test_a_second_writer_of_one_result_fails_and_says_which(tmp_path, capsys):
+    from dexbench.eval.outputs import path_lock
+
+    out = tmp_path / "r.json"
+    with path_lock(out):  # another eval holds this --out
+        code, _, err = _run([*BASE, "--policy", "zero", "--out", str(out)], capsys)
+    assert code == 2 and "another dexbench eval is writing it" in err and not out.exists()
+
+
+def test_concurrent_submits_of_one_entry_keep_one_and_refuse_the_other(tmp_path):
+    import threading
+
+    entries = tmp_path / "entries"
+    entries.mkdir()
+    path = tmp_path / "a.json"
+    path.write_text(json.dumps(synthetic()))
+    outcomes = []
+
+    def submit_once():
+        try:
+            outcomes.append(submit(path, entries).name)
+        except LeaderboardError as err:
+            outcomes.append(str(err))
+
+    threads = [threading.Thread(target=submit_once) for _ in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert len(list(entries.glob("*.json"))) == 1
+    assert sum("exists" in o for o in outcomes) == 1, outcomes

@@ -261,7 +261,20 @@ def submit(path: str | Path, entries_dir: Path | None = None) -> Path:
     name and in any run order, or a model file already evaluated on the same task and split. Nothing is
     written unless every check passes.
     """
+    import filelock
+
+    from dexbench.eval.outputs import path_lock
+
     entries_dir = Path(entries_dir) if entries_dir is not None else entries_folder(DEFAULT_ROOT, create=True)
+    try:
+        with path_lock(entries_dir, timeout=30.0):  # submits to one folder one at a time: the second sees the first
+            return _submit(path, entries_dir)
+    except filelock.Timeout:
+        raise LeaderboardError(f"{entries_dir}: another dexbench leaderboard submit held it for 30 s; try again"
+                               ) from None  # fmt: skip
+
+
+def _submit(path: str | Path, entries_dir: Path) -> Path:
     doc = load_result(path)
     target = entries_dir / entry_name(doc)
     if target.exists() or target.is_symlink():

@@ -117,4 +117,19 @@ def write_output(out: str | os.PathLike[str], text: str, flag: str = "--out", *,
     atomic_write_text(out, text)
 
 
-__all__ = ["STDOUT", "check_out_path", "is_stdout", "leaderboard_data_of", "write_output"]
+def path_lock(path: str | os.PathLike[str], timeout: float = 0.0):  # noqa: ANN201 - a filelock.FileLock
+    """An inter-process lock of one output path (in the temporary folder: nothing is left beside the user's file).
+
+    ``timeout`` 0: fail at once when another process holds it (``filelock.Timeout``); the caller says which.
+    """
+    import hashlib
+    import tempfile
+
+    import filelock
+
+    target = Path(path).parent.resolve() / Path(path).name
+    digest = hashlib.sha256(str(target).encode()).hexdigest()[:20]
+    return filelock.FileLock(str(Path(tempfile.gettempdir()) / f"dexbench-{digest}.lock"), timeout=timeout)
+
+
+__all__ = ["STDOUT", "check_out_path", "is_stdout", "leaderboard_data_of", "path_lock", "write_output"]
