@@ -366,12 +366,18 @@ def test_a_run_copied_as_another_run_is_refused(tmp_path):
         build_sections(entries)
 
 
-def test_a_resubmission_with_its_episodes_permuted_is_a_duplicate(tmp_path):
+def _entries_with_one(tmp_path):
+    """An entries folder holding ``synthetic()``, submitted."""
     entries = tmp_path / "entries"
     entries.mkdir()
     first = tmp_path / "a.json"
     first.write_text(json.dumps(synthetic()))
     submit(first, entries)
+    return entries
+
+
+def test_a_resubmission_with_its_episodes_permuted_is_a_duplicate(tmp_path):
+    entries = _entries_with_one(tmp_path)
     other = synthetic()
     for entry in other["results"]:
         for unit in entry["runs"]:
@@ -386,11 +392,7 @@ def test_a_resubmission_with_its_episodes_permuted_is_a_duplicate(tmp_path):
 
 
 def test_duplicates_in_another_run_order_are_refused(tmp_path):
-    entries = tmp_path / "entries"
-    entries.mkdir()
-    first = tmp_path / "a.json"
-    first.write_text(json.dumps(synthetic()))
-    submit(first, entries)
+    entries = _entries_with_one(tmp_path)
     copy_ = tmp_path / "b.json"
     copy_.write_text(json.dumps(_results_in_another_order(synthetic())))
     with pytest.raises(LeaderboardError, match="duplicates"):
