@@ -63,6 +63,8 @@ class RotateConfig(TaskConfig):
     Attributes:
         init_yaw_range: range (rad) of the object's initial yaw, sampled uniformly (2 finite values).
         goal_yaw_range: range (rad) of the goal yaw, sampled uniformly and independently (2 finite values).
+        goal_mode: what the goal draw means (``GOAL_MODES``): ``absolute`` (the goal yaw itself: every version's
+            default), ``relative`` (the initial yaw plus the draw) or ``relative_either_way`` (plus or minus it).
     """
 
     init_yaw_range: tuple[float, float] = (-math.pi, math.pi)
