@@ -56,7 +56,7 @@ def rates() -> dict[str, object]:
     lite2 = RESULTS / "lite-v2"  # the Lite v2 references: the cached point feature and the constant control
     for pattern, key in (("geometry-clean-lite-s*.csv", "geometry-cached/256/128"),
                          ("geometry-clean-constant-lite-s*.csv", "geometry-constant/256")):  # fmt: skip
-        runs = sorted(lite2.glob(pattern))
+        runs = sorted(p for p in lite2.glob(pattern) if not p.name.endswith(".health.csv"))
         if runs:
             per_step[key] = median(curve_rate(p) for p in runs)
     geometry128 = curve_rate(RESULTS / "reduced100k_geometry.csv")
