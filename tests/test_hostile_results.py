@@ -570,8 +570,15 @@ def test_commands_are_escaped_in_generated_docs():
     command = "dexbench eval --out `x` <img src=x onerror=alert(1)>.json | forged |"
     text = escape_cell(command, 4000)
     assert "<" not in text and "`" not in text.replace("\\`", "") and "|" not in text.replace("\\|", "")
-    script = (REPO / "docs" / "_scripts" / "docgen_leaderboard.py").read_text()
-    assert 'escape_cell(json.loads(p.read_text())["evaluation"]["command"]' in script
+    import sys
+
+    sys.path.insert(0, str(REPO / "docs" / "_scripts"))
+    from docgen_leaderboard import literal_block
+
+    block = literal_block("dexbench eval ````\n# heading\n```` <img src=x>")
+    fence = block.split("text", 1)[0]
+    assert len(fence) == 5 and block.count("\n") == 3  # a longer fence than the text's, one line inside
+    assert block.endswith(f"\n{fence}\n") and "\n# heading" not in block
 
 
 def test_fifo_entries_and_results_do_not_hang(tmp_path, capsys):

@@ -158,7 +158,7 @@ def test_a_geometry_run_on_the_originals_clouds_trains_and_evaluates_on_them(tmp
     card = json.loads((tmp_path / "run" / "dexbench_policy.json").read_text())
     assert card["point_cloud"]["normalization"] == "cloud" and card["point_cloud"]["sampling"] == "vertices"
     out = tmp_path / "result.json"
-    assert main(["eval", "--policy", str(model), "--objects", "cube", "--episodes", "1", "--max-steps", "3", "--out",
-                 str(out), "--quiet"]) == 0  # fmt: skip
+    assert main(["eval", "--policy", str(model.parent / "policy"), "--objects", "cube", "--episodes", "1",
+                 "--max-steps", "3", "--out", str(out), "--quiet"]) == 0  # fmt: skip (the weights-only checkpoint)
     result = json.loads(out.read_text())
     assert result["evaluation"]["point_cloud"] == card["point_cloud"]  # the card's clouds, normalisation included

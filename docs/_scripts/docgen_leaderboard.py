@@ -43,6 +43,15 @@ def gen_leaderboard() -> None:
     _write(OUT / "success_figure.md", _success_figure(entries))
 
 
+def literal_block(text: str) -> str:
+    """``text`` (free text from a file) as a literal block: one line, its fence longer than any backtick run in it."""
+    import re
+
+    line = " ".join(text.split())[:4000]
+    fence = "`" * max(3, 1 + max((len(run) for run in re.findall(r"`+", line)), default=0))
+    return f"{fence}text\n{line}\n{fence}\n"
+
+
 def _reproduce_commands() -> str:
     """Per entry: the commands that re-run it, generated from its fields, in a code block that pastes as it is.
 
@@ -58,8 +67,7 @@ def _reproduce_commands() -> str:
                          "command (see its `evaluation.env_kwargs`).\n")  # fmt: skip
         else:
             parts.append(f"```bash\n{command}\n```\n")
-        recorded = doc["evaluation"]["command"].replace("\n", " ")[:4000]
-        parts.append(f"Recorded with the entry (not run here):\n\n```text\n{recorded}\n```\n")
+        parts.append(f"Recorded with the entry (not run here):\n\n{literal_block(doc['evaluation']['command'])}")
     return "\n".join(parts) if parts else "No entries yet.\n"
 
 
