@@ -187,3 +187,54 @@ def test_the_python_api_takes_a_checkpoint_folder():
     settings = EvalSettings(episodes=1, max_steps=3, collision=kwargs.pop("collision"), env_kwargs=kwargs)
     (entry,) = evaluate(str(CHECKPOINTS / "multitask-lite-s0"), ["can"], settings)
     assert entry["object"] == "can" and entry["runs"][0]["episodes"] == 1
+
+
+# ------------------------------------------------------------------------------ the current version's references
+CHECKPOINTS_V2 = ROOT / "leaderboard" / "checkpoints" / "lite-v2"
+#: The Lite v2 reference methods committed so far (the quirks variant's runs join them as they finish).
+V2_METHODS = {"random", "vanilla multi-task (DDPG+HER)", "geometry-aware multi-task clean (DDPG+HER)",
+              "architecture control (DDPG+HER)"}  # fmt: skip
+
+
+def _v2_entries() -> dict[str, dict]:
+    return {name: doc for name, doc in _lite_entries().items() if not superseded(doc)}
+
+
+def test_lite_v2_references_are_ranked_with_their_checkpoints():
+    entries = _v2_entries()
+    assert V2_METHODS <= {d["method"]["name"] for d in entries.values()}
+    for name, doc in entries.items():
+        assert is_ranked(doc) and doc["evaluation"]["env_kwargs"] == LITE2_ENV_KWARGS, name
+        assert doc["task"]["split"] in ("test", "lite") and doc["libraries"]["mujoco"] == TRACKS["lite"].mujoco
+        for run in doc["runs"]:
+            if run["policy"] in ("random", "zero"):
+                continue
+            folder = ROOT / Path(run["policy"]).parent
+            assert folder.parent == CHECKPOINTS_V2 and (folder / "dexbench_policy.json").is_file(), run["policy"]
+            assert model_sha256(str(folder / "model.zip")) == run["model_sha256"]
+            card = json.loads((folder / "dexbench_policy.json").read_text())
+            config = card["hyperparameters"]["config"]
+            assert card["loader"] == "dexddpg-actor" and config["total_env_steps"] <= 500_000
+            if card["observation"] == "point_cloud":  # the geometry-aware references: 128 points, cached, fixed goal
+                assert config["num_points"] >= 128 and config["point_features"] == "cached"
+                assert card["point_cloud"]["goal_pose"] == "fixed"
+
+
+@pytest.mark.needs_meshes
+def test_a_lite_v2_geometry_checkpoint_rescores_exactly(tmp_path):
+    """The clean geometry-aware reference, through the policy loader, on two held-out objects: exactly the entry's."""
+    import mujoco
+
+    clean = "geometry-aware multi-task clean"
+    name, doc = next((n, d) for n, d in _v2_entries().items()
+                     if d["method"]["name"].startswith(clean) and d["task"]["split"] == "test")  # fmt: skip
+    assert mujoco.__version__ == TRACKS["lite"].mujoco, f"this install runs mujoco {mujoco.__version__}"
+    run = doc["runs"][0]
+    objects = [r["object"] for r in doc["results"]][:2]
+    out = tmp_path / "rescore.json"
+    assert main(["eval", "--policy", str(ROOT / Path(run["policy"]).parent), "--track", "lite", "--objects",
+                 *objects, "--out", str(out), "--quiet"]) == 0  # fmt: skip
+    again = {r["object"]: r["runs"][0] for r in load_result(out)["results"]}
+    for entry in doc["results"][:2]:
+        committed = {k: v for k, v in entry["runs"][0].items() if k != "run"}
+        assert {k: v for k, v in again[entry["object"]].items() if k != "run"} == committed, (name, entry["object"])

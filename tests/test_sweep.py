@@ -47,7 +47,7 @@ def _spec(tmp_path: Path, text: str, name: str = "spec.toml") -> Path:
 
 
 def test_committed_specs_have_their_grids_and_dry_run_estimates(capsys):
-    jobs = {"lite": 9, "paper_oracles": 85 * 3, "paper_multitask": 6, "paper_scaling": 18}
+    jobs = {"lite": 9, "lite2": 12, "paper_oracles": 85 * 3, "paper_multitask": 6, "paper_scaling": 18}
     for name, count in jobs.items():
         spec = load_spec(SPECS / f"{name}.toml")
         assert len(spec.jobs()) == count, name
@@ -161,7 +161,7 @@ def test_the_baselines_readme_states_the_dry_run_estimates():
     from baselines.sweep import estimate
 
     readme = (ROOT / "baselines" / "README.md").read_text()
-    for name in ("lite", "paper_oracles", "paper_multitask", "paper_scaling"):
+    for name in ("lite", "lite2", "paper_oracles", "paper_multitask", "paper_scaling"):
         hours = estimate(load_spec(SPECS / f"{name}.toml"))["core_hours"]
         text = f"{hours:.1f}" if hours < 100 else f"{hours:,.0f}"
         row = next(line for line in readme.splitlines() if f"`baselines/sweeps/{name}.toml`" in line)
