@@ -6,7 +6,6 @@ new entry (a trained policy's, the Lite track's) shows up on the pages of the ob
 
 from __future__ import annotations
 
-import json
 from typing import Any
 
 from docgen_common import DOCS, REPO, _table, _write
@@ -27,19 +26,23 @@ def gen_object_pages(facts: dict[str, dict[str, Any]], settings: Any) -> None:
 
 def _scores_by_object() -> dict[str, list[list[str]]]:
     """Per object, one row per leaderboard entry that evaluated it."""
+    from dexbench.eval.leaderboard import superseded
+    from dexbench.eval.validation import load_result
+
     rows: dict[str, list[list[str]]] = {}
     for path in sorted((REPO / "leaderboard" / "entries").glob("*.json")):
-        entry = json.loads(path.read_text())
+        entry = load_result(path)  # older schema versions read as the current one
         method = entry["method"]["name"]
+        track = entry.get("track", "full") + (" (superseded)" if superseded(entry) else "")
         for result in entry.get("results", []):
             s = result["summary"]
             runs = result.get("runs", [])
             episodes = sum(r.get("episodes", 0) for r in runs)
             rows.setdefault(result["object"], []).append([
-                f"`{method}`", f"{entry['task'].get('family', 'rotate')}, {entry.get('track', 'full')}",
+                f"`{method}`", f"{entry['task'].get('family', 'rotate')}, {track}",
                 f"{len(runs)} x {episodes // max(1, len(runs))}",
                 f"{s['final_success']:.2f}", f"{s['any_step_success']:.2f}", f"{s['drop_rate']:.2f}",
-                f"`leaderboard/entries/{path.name}`",
+                f"`{path.name}`",
             ])  # fmt: skip
     return rows
 
@@ -82,7 +85,8 @@ def _page(fact: dict[str, Any], scores: list[list[str]], settings: Any) -> str:
         media = still
         caption = (f"After `env.reset(seed=0)` (`collision=\"{fact['collision']}\"`); this build rendered no rollout "
                    "of this object (`DEXBENCH_DOCS_GALLERY=full` renders every object's).")  # fmt: skip
-    header = ["method", "task, track", "runs x episodes", "final success", "any-step success", "drops", "entry"]
+    header = ["method", "task, track", "runs x episodes", "final success", "any-step success", "drops",
+              "entry (`leaderboard/entries/`)"]
     score_text = (_table(header, scores) if scores else "No leaderboard entry covers this object yet.\n")  # fmt: skip
     return (
         f"# {name}\n\n"
