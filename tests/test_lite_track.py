@@ -138,25 +138,32 @@ def test_a_lite_result_on_another_task_is_invalid():
         validate_result(doc)
 
 
-@pytest.mark.needs_meshes
-def test_a_committed_checkpoint_rescores_exactly(tmp_path):
-    """Re-evaluate one reference checkpoint on three held-out objects: the committed run's results, exactly."""
-    name, doc = next((n, d) for n, d in _v1_entries().items()
-                     if d["method"]["name"].startswith("vanilla") and d["task"]["split"] == "test")  # fmt: skip
+def rescore_exactly(tmp_path, name: str, doc: dict, n_objects: int) -> None:
+    """Re-evaluate run 0's checkpoint of ``doc`` on its first objects: the committed results, exactly.
+
+    Nothing the entry declares skips it: its engine must be the track's, and so must this install's.
+    """
     import mujoco
 
-    # Nothing the entry declares skips the re-score: its engine must be the track's, and so must this install's.
     assert doc["libraries"]["mujoco"] == TRACKS["lite"].mujoco, name
     assert mujoco.__version__ == TRACKS["lite"].mujoco, f"this install runs mujoco {mujoco.__version__}"
     run = doc["runs"][0]
-    objects = [r["object"] for r in doc["results"]][:3]
+    objects = [r["object"] for r in doc["results"]][:n_objects]
     out = tmp_path / "rescore.json"
     assert main(["eval", "--policy", str(ROOT / Path(run["policy"]).parent), "--track", "lite", "--objects",
                  *objects, "--out", str(out), "--quiet"]) == 0  # fmt: skip
     again = {r["object"]: r["runs"][0] for r in load_result(out)["results"]}
-    for entry in doc["results"][:3]:
+    for entry in doc["results"][:n_objects]:
         committed = {k: v for k, v in entry["runs"][0].items() if k != "run"}
         assert {k: v for k, v in again[entry["object"]].items() if k != "run"} == committed, (name, entry["object"])
+
+
+@pytest.mark.needs_meshes
+def test_a_committed_checkpoint_rescores_exactly(tmp_path):
+    """A Lite v1 reference checkpoint on three held-out objects (read under the track's version 2: its card's)."""
+    name, doc = next((n, d) for n, d in _v1_entries().items()
+                     if d["method"]["name"].startswith("vanilla") and d["task"]["split"] == "test")  # fmt: skip
+    rescore_exactly(tmp_path, name, doc, 3)
 
 
 def test_score_dict_of_the_lite_entries(tmp_path, capsys):
@@ -223,18 +230,7 @@ def test_lite_v2_references_are_ranked_with_their_checkpoints():
 @pytest.mark.needs_meshes
 def test_a_lite_v2_geometry_checkpoint_rescores_exactly(tmp_path):
     """The clean geometry-aware reference, through the policy loader, on two held-out objects: exactly the entry's."""
-    import mujoco
-
     clean = "geometry-aware multi-task clean"
     name, doc = next((n, d) for n, d in _v2_entries().items()
                      if d["method"]["name"].startswith(clean) and d["task"]["split"] == "test")  # fmt: skip
-    assert mujoco.__version__ == TRACKS["lite"].mujoco, f"this install runs mujoco {mujoco.__version__}"
-    run = doc["runs"][0]
-    objects = [r["object"] for r in doc["results"]][:2]
-    out = tmp_path / "rescore.json"
-    assert main(["eval", "--policy", str(ROOT / Path(run["policy"]).parent), "--track", "lite", "--objects",
-                 *objects, "--out", str(out), "--quiet"]) == 0  # fmt: skip
-    again = {r["object"]: r["runs"][0] for r in load_result(out)["results"]}
-    for entry in doc["results"][:2]:
-        committed = {k: v for k, v in entry["runs"][0].items() if k != "run"}
-        assert {k: v for k, v in again[entry["object"]].items() if k != "run"} == committed, (name, entry["object"])
+    rescore_exactly(tmp_path, name, doc, 2)
