@@ -356,8 +356,29 @@ def train(
     ``threads``: torch threads on a CPU device (1 by default: the vector env's batch threads use the others).
     ``backend``: the training envs' simulation backend. On ``warp`` every variant collects on the device
     (:mod:`baselines.device_collection`: actor, noise, controls and the geometry variant's clouds there, the
-    episode to the host once at its end). Evaluation runs on ``cpu`` either way.
+    episode to the host once at its end). Evaluation runs on ``cpu`` either way. One training per run folder at a
+    time: a second one (a re-run while a killed sweep's job still trains there, say) fails at once, saying so.
     """
+    import filelock
+
+    from dexbench.eval.outputs import path_lock
+
+    args = dict(objects=objects, config=config, seed=seed, encoder=encoder, finetune=finetune, resume=resume,
+                budget=budget, env_kwargs=env_kwargs, task=task, log=log, progress=progress, threads=threads,
+                backend=backend)  # fmt: skip
+    try:
+        with path_lock(Path(run_dir)):
+            return _train_run(variant, Path(run_dir), **args)
+    except filelock.Timeout:
+        raise ValueError(f"{run_dir}: another training is writing this run folder now; wait for it to end (then "
+                         "--resume it) or choose another --run-dir") from None  # fmt: skip
+
+
+def _train_run(variant: str, run_dir: Path, *, objects: Sequence[str], config: TrainConfig, seed: int,
+               encoder: str | Path | None, finetune: bool, resume: bool, budget: str | None,
+               env_kwargs: dict[str, Any] | None, task: str, log: Callable[[str], None], progress: bool, threads: int,
+               backend: str) -> Path:  # fmt: skip
+    """:func:`train`, holding the run folder's lock."""
     import torch
 
     from baselines.clouds import CloudPoser, run_settings

@@ -554,6 +554,17 @@ def test_a_damaged_resume_state_is_one_line_and_deletes_nothing(tmp_path, capsys
     assert victim.read_text() == "someone else's file"
 
 
+def test_a_second_training_on_one_run_folder_fails_at_once(tmp_path, capsys):
+    from dexbench.eval.outputs import path_lock
+
+    run = tmp_path / "run"
+    with path_lock(run):  # another process trains there (a killed sweep driver's job, say)
+        code = _train_cli(["train", "oracle", "--object", "cube", "--run-dir", str(run), "--no-progress",
+                           "--total-env-steps", "200"])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 2 and "another training is writing this run folder" in err and not run.exists()
+
+
 def test_run_folder_is_versioned_and_checked_on_resume(tmp_path, capsys):
     from baselines.run_folder import RUN_FORMAT
 
