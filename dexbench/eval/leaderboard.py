@@ -160,16 +160,17 @@ def _entries(entries_dir: Path) -> list[tuple[Path, dict[str, Any]]]:
     return entries
 
 
+def unit_outcome(unit: dict[str, Any]) -> tuple[Any, ...]:
+    """A unit's raw outcome, its episodes' final errors as a multiset (a permutation is the same results)."""
+    return (unit["episodes"], unit["successes"], unit["successes_any_step"], unit["drops"],
+            tuple(sorted(unit["final_rotation_error"])))  # fmt: skip
+
+
 def results_identity(doc: dict[str, Any]) -> Any:
     """The raw results of a file in a form that ignores run, object and episode order (what duplicates share)."""
-
-    def unit(u: dict[str, Any]) -> tuple[Any, ...]:  # episodes as a multiset: a permutation is the same results
-        return (u["episodes"], u["successes"], u["successes_any_step"], u["drops"],
-                tuple(sorted(u["final_rotation_error"])))  # fmt: skip
-
     return (
         doc["task"]["family"],
-        tuple(sorted((entry["object"], tuple(sorted(unit(u) for u in entry["runs"]))) for entry in doc["results"])),
+        tuple(sorted((e["object"], tuple(sorted(unit_outcome(u) for u in e["runs"]))) for e in doc["results"])),
     )
 
 
@@ -213,13 +214,8 @@ def reproduce_command(name: str, doc: dict[str, Any]) -> str | None:
 
 
 def _run_outcome(doc: dict[str, Any], run: int) -> tuple[Any, ...]:
-    """Run ``run``'s raw outcome on every object, by object name, its episodes' final errors as a multiset."""
-    keys = ("episodes", "successes", "successes_any_step", "drops")
-    return tuple(sorted(
-        (entry["object"], tuple(entry["runs"][run][k] for k in keys),
-         tuple(sorted(entry["runs"][run]["final_rotation_error"])))
-        for entry in doc["results"]
-    ))  # fmt: skip
+    """Run ``run``'s raw outcome on every object, by object name (:func:`unit_outcome`)."""
+    return tuple(sorted((entry["object"], unit_outcome(entry["runs"][run])) for entry in doc["results"]))
 
 
 def repeated_run(doc: dict[str, Any]) -> str | None:

@@ -16,9 +16,10 @@ A policy spec is one of:
 it declares itself weights-only (``load.weights_only = True``: tensors and JSON, as the ``dexddpg-actor``
 checkpoints, read with ``torch.load(weights_only=True)``). Every pickle-based path (an SB3 ``model.zip``, whose
 ``data`` member is a pickle; a ``vecnormalize.pkl``; a card loader that is not weights-only) is refused with a
-one-line error naming ``--trust-policy-code`` unless that opt-in is given (:func:`trust_policy_code`, or the
-``DEXBENCH_TRUST_POLICY_CODE=1`` environment the CLI flag sets for its workers), as Hugging Face's
-``trust_remote_code``. ``module:factory`` imports the code it names: that is what the spec asks for.
+one-line error naming ``--trust-policy-code`` unless that opt-in is given (``evaluate(trust_policy_code=True)``;
+in-process it is :class:`trust_policy_code`'s ``DEXBENCH_TRUST_POLICY_CODE``, and the harness hands it to its
+workers with each task), as Hugging Face's ``trust_remote_code``. ``module:factory`` imports the code it names:
+that is what the spec asks for.
 
 :func:`evaluate <dexbench.eval.evaluate>` also takes a policy object (anything with ``reset()`` and ``act(obs)``)
 when it runs in one process.
@@ -126,7 +127,7 @@ class SB3Policy:
         self.model = _load_sb3(path, algorithm)
         self.normalizer = None
         stats = path.with_name("vecnormalize.pkl")
-        if stats.is_file():
+        if stats.is_file():  # a pickle: only reached past the --trust-policy-code check above
             import pickle
 
             with stats.open("rb") as f:
@@ -219,8 +220,6 @@ def _regular_file(path: Path, spec: str) -> None:
 
 def resolve_policy_spec(spec: str) -> str:
     """A policy folder (a checkpoint: ``model.zip`` with its card) as the path of its ``model.zip``; others as given."""
-    from dexbench.eval.card import CARD_FILE
-
     path = Path(spec) if isinstance(spec, str) and spec and spec.isprintable() and len(spec) <= 1000 else None
     if path is None or not path.is_dir() or path.is_symlink():
         if path is not None and path.is_symlink():
