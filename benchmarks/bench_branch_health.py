@@ -5,7 +5,8 @@ For each checkpoint folder (default: every committed one whose card observes poi
 its card's env settings and clouds, and at every 10th step measure (``baselines.branch_health``):
 
 - ``cloud_sensitivity``: the action's change when the same observation gets another held-out object's clouds (the
-  next object in the split's order, drawn and posed as the wrapper does), over its change to the next step;
+  next object in the split's order, drawn and posed by the trainer's ``CloudPoser``), over its change to the next
+  step;
 - ``active_units``, ``between_object_var`` and ``object_cosine`` of the actor's point branch over all objects.
 
 Per checkpoint: the median of the per-object sensitivities, and the branch figures; per method (its checkpoints'
@@ -31,7 +32,7 @@ from dexbench.eval.card import CARD_FILE, PolicyCard
 from dexbench.eval.policy import load_policy_factory, resolve_policy_spec
 from dexbench.eval.protocol import episode_seed
 from dexbench.objects import TEST_OBJECTS
-from dexbench.wrappers.point_cloud import IDENTITY_QUAT, PointCloudObservation, PointCloudSettings, rotation_t
+from dexbench.wrappers.point_cloud import PointCloudObservation, PointCloudSettings
 
 ROOT = Path(__file__).resolve().parents[1]
 CHECKPOINTS = ROOT / "leaderboard" / "checkpoints"
@@ -62,24 +63,12 @@ def _rollout(policy, env: PointCloudObservation, name: str, episodes: int) -> li
     return pairs
 
 
-def _swap(obs: dict, env: PointCloudObservation, other: str, rng: np.random.Generator) -> dict:
-    """``obs`` with ``other``'s clouds in the same poses (a fresh draw, as the wrapper draws)."""
-    settings = env.settings
-    pset = env.point_set(other)
-    idx = rng.integers(0, len(pset.points), settings.num_points)
-    points, normals = pset.points[idx], pset.normals[idx]
-    if settings.per_cloud:
-        from dexbench.geometry import normalize_clouds
-
-        points = normalize_clouds(points)
-    goal = obs["desired_goal"] if settings.goal_pose == "goal" else IDENTITY_QUAT
-
-    def pose(quat: np.ndarray) -> np.ndarray:
-        rot_t = rotation_t(quat)
-        parts = [points @ rot_t] + ([normals @ rot_t] if settings.normals else [])
-        return np.concatenate(parts, axis=1).astype(np.float32)
-
-    return {**obs, "point_cloud": pose(obs["achieved_goal"]), "goal_point_cloud": pose(goal)}
+def _swapped(own: dict, poser, other: int, generator) -> dict:
+    """``own`` (stacked observations) with object ``other``'s clouds in the same poses: the trainer's cloud poser."""
+    body = poser.draw(np.full(len(own["achieved_goal"]), other), generator)
+    clouds = {"point_cloud": poser.pose(body, own["achieved_goal"].astype(np.float64)),
+              "goal_point_cloud": poser.pose_goal(body, own["desired_goal"].astype(np.float64))}  # fmt: skip
+    return {**own, **{k: v.numpy() for k, v in clouds.items()}}
 
 
 def checkpoint_health(folder: Path, objects: tuple[str, ...], episodes: int) -> dict:
@@ -87,19 +76,22 @@ def checkpoint_health(folder: Path, objects: tuple[str, ...], episodes: int) -> 
     import torch as th
 
     from baselines.branch_health import feature_health
+    from baselines.clouds import CloudPoser
 
     card = PolicyCard.read(folder / CARD_FILE)
-    rng = np.random.default_rng(0)
+    settings = PointCloudSettings.from_dict(card.point_cloud)
+    poser = CloudPoser(objects, settings, card.env_kwargs["collision"], th.device("cpu"))
+    generator = th.Generator()
+    generator.manual_seed(0)
     per_object, rows, names = {}, [], []
     policy = None
     for i, name in enumerate(objects):
         env = _env(name, card)
         policy = load_policy_factory(resolve_policy_spec(str(folder)))(env.observation_space, env.action_space, 0)
         pairs = _rollout(policy, env, name, episodes)
-        other = objects[(i + 1) % len(objects)]
         stack = lambda dicts: {k: np.stack([d[k] for d in dicts]) for k in dicts[0]}  # noqa: E731
         own, nxt = stack([p[0] for p in pairs]), stack([p[1] for p in pairs])
-        swapped = stack([_swap(p[0], env, other, rng) for p in pairs])
+        swapped = _swapped(own, poser, (i + 1) % len(objects), generator)
         per_object[name] = _sensitivity(policy, own, swapped, nxt)
         rows.append(own)
         names += [name] * len(pairs)
