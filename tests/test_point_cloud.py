@@ -160,15 +160,22 @@ def test_her_replay_buffer_round_trip():
     vec = DummyVecEnv([make])
     buf = HerReplayBuffer(500, vec.observation_space, vec.action_space, env=vec, n_sampled_goal=4,
                           goal_selection_strategy="future")  # fmt: skip
+    vec.seed(0)
+    np.random.seed(0)  # SB3's buffer samples with numpy's global generator
+    rng = np.random.default_rng(0)
     obs = vec.reset()
     for _ in range(12):  # two whole episodes
-        action = np.random.uniform(-1, 1, (1, 20)).astype(np.float32)
+        action = rng.uniform(-1, 1, (1, 20)).astype(np.float32)
         next_obs, reward, done, infos = vec.step(action)
-        buf.add(obs, next_obs, action, reward, done, infos)
+        stored = {k: v.copy() for k, v in next_obs.items()}
+        if done[0]:  # as SB3's off-policy loop stores it: the episode's last state, not the next reset's
+            for k, v in infos[0]["terminal_observation"].items():
+                stored[k][0] = v
+        buf.add(obs, stored, action, reward, done, infos)
         obs = next_obs
-    batch = buf.sample(8)
-    assert batch.observations["point_cloud"].shape == (8, 32, 6)
-    assert batch.next_observations["goal_point_cloud"].shape == (8, 32, 6)
+    batch = buf.sample(64)
+    assert batch.observations["point_cloud"].shape == (64, 32, 6)
+    assert batch.next_observations["goal_point_cloud"].shape == (64, 32, 6)
     expected = vec.env_method("compute_reward", batch.next_observations["achieved_goal"].numpy(),
                               batch.observations["desired_goal"].numpy(), None)[0]  # fmt: skip
     np.testing.assert_allclose(batch.rewards.numpy().ravel(), expected)
