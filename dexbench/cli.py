@@ -319,6 +319,35 @@ def _cmd_leaderboard_submit(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_leaderboard_verify(args: argparse.Namespace) -> int:
+    from dexbench.eval.leaderboard import entries_folder, repository_of
+    from dexbench.eval.validation import ResultValidationError, load_result
+    from dexbench.eval.verification import proof_issues, rescore, sample_objects
+
+    repository = repository_of(entries_folder(args.root))
+    docs = []
+    for path in args.files:  # every file is read and checked before any re-score runs
+        try:
+            docs.append((path, load_result(path)))
+        except ResultValidationError as err:
+            print("; ".join(line.strip() for line in str(err).splitlines()[:2]), file=sys.stderr)
+            return 2
+    failed = 0
+    for path, doc in docs:
+        issues = proof_issues(doc, repository)
+        if issues:
+            failed += 1
+            print(f"{path}: self-reported: {'; '.join(issues)}")
+            continue
+        objects = sample_objects(doc)
+        mismatches = rescore(doc, repository, objects)
+        failed += bool(mismatches)
+        what = f"{len(doc['runs'])} run(s) x {', '.join(objects)}"
+        print(f"{path}: " + (f"MISMATCH on {what}: {'; '.join(mismatches)}" if mismatches else
+                             f"verified: re-scored {what} exactly"))  # fmt: skip
+    return 1 if failed else 0
+
+
 def _cmd_leaderboard_build(args: argparse.Namespace) -> int:
     from dexbench.eval.leaderboard import build_table, entries_folder
     from dexbench.eval.outputs import check_out_path, is_stdout, write_output
@@ -382,6 +411,12 @@ def _add_leaderboard_parser(sub: argparse._SubParsersAction) -> None:
     sbm.add_argument("file")
     sbm.add_argument("--root", default="leaderboard", help=root_help)
     sbm.set_defaults(func=_cmd_leaderboard_submit)
+    ver = lb.add_parser("verify", help="re-score entries from their committed checkpoints, as CI does (exit 1 on "
+                        "any mismatch or unverifiable entry)")  # fmt: skip
+    ver.add_argument("files", nargs="+", help="result files (entries) whose runs' policies resolve under the root's "
+                     "repository")  # fmt: skip
+    ver.add_argument("--root", default="leaderboard", help=root_help)
+    ver.set_defaults(func=_cmd_leaderboard_verify)
     bld = lb.add_parser("build", help="render the leaderboard tables, one per task and track (Markdown)")
     bld.add_argument("--root", default="leaderboard", help=root_help)
     bld.add_argument("--out", help="write the table here (- or none: stdout); never into the leaderboard's data")

@@ -84,7 +84,11 @@ def test_build_ranks_only_default_protocol_splits(tmp_path, root, per_object, mo
     assert "unranked" in target.name
     monkeypatch.setattr("dexbench.eval.leaderboard.is_default_protocol", lambda *a: True)
     table = build_table(root / "entries")
-    assert "Unranked" not in table and "| 3 | rnd |" in table  # without a held-out entry: ranked last
+    ranked, self_reported = table.split("Self-reported results")
+    assert "Unranked" not in table and "| 2 | rnd |" in ranked  # without a held-out entry: ranked last
+    # A policy factory is code: CI never runs it, so its result is listed as self-reported, never ranked.
+    assert "| hull |" not in ranked and "| hull | test |" in self_reported
+    assert "scripted\\_policy:make" in self_reported and "not a model.zip committed under" in self_reported
     monkeypatch.setattr("dexbench.eval.leaderboard.is_default_protocol", lambda *a: False)
     table = build_table(root / "entries")
     assert "| 1 |" not in table and "collision=convex\\_hull" in table.split("Unranked")[1]

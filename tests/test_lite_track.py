@@ -225,12 +225,3 @@ def test_lite_v2_references_are_ranked_with_their_checkpoints():
             if card["observation"] == "point_cloud":  # the geometry-aware references: 128 points, cached, fixed goal
                 assert config["num_points"] >= 128 and config["point_features"] == "cached"
                 assert card["point_cloud"]["goal_pose"] == "fixed"
-
-
-@pytest.mark.needs_meshes
-def test_a_lite_v2_geometry_checkpoint_rescores_exactly(tmp_path):
-    """The clean geometry-aware reference, through the policy loader, on two held-out objects: exactly the entry's."""
-    clean = "geometry-aware multi-task clean"
-    name, doc = next((n, d) for n, d in _v2_entries().items()
-                     if d["method"]["name"].startswith(clean) and d["task"]["split"] == "test")  # fmt: skip
-    rescore_exactly(tmp_path, name, doc, 2)

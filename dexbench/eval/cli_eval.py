@@ -315,13 +315,19 @@ def unranked_reasons(doc: dict[str, Any], sources: dict[str, str] | None = None)
 
 
 def ranking_line(doc: dict[str, Any], sources: dict[str, str] | None = None) -> str:
-    """``track full (DexRotate v2, test split): ranked`` or ``...: unranked: <reason>; <reason>``."""
+    """``track full (DexRotate v2, test split): ranked``, ``...: self-reported until ...`` or ``...: unranked: ...``."""
     from dexbench.eval.validation import result_task, result_track
 
     task = doc["task"]
     where = f"track {result_track(doc)} ({result_task(doc).id_prefix} v{task['env_version']}, {task['split']} split)"
     reasons = unranked_reasons(doc, sources)
     line = f"{where}: ranked" if not reasons else f"{where}: unranked: " + "; ".join(reasons)
+    if not reasons:
+        from dexbench.eval.verification import proof_issues
+
+        unproven = proof_issues(doc, Path.cwd())
+        if unproven:  # the track's settings, but nothing CI could re-score from this checkout
+            line = f"{where}: self-reported until CI can re-score it ({unproven[0]}), then ranked"
     return line + engine_caveat(doc)
 
 

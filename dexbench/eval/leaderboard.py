@@ -2,7 +2,9 @@
 
 Entries are grouped by (task family, track): every family of :data:`dexbench.tasks.TASKS` on every track of
 :data:`~dexbench.eval.protocol.TRACKS` gets its section, which says so when it has no entries. Within one,
-ranked: results on a split (train/test/all) with the track's episodes, steps and env settings. Everything else
+ranked: results on a split (train/test/all) with the track's episodes, steps and env settings that CI can
+re-score from committed files (:mod:`dexbench.eval.verification`); such results that it cannot are listed as
+self-reported. Everything else
 (custom object lists, non-default env settings such as ``convex_hull`` collision) goes to a second, unranked
 table. Every cell taken from a file is escaped for Markdown and HTML (no forged rows, no markup).
 """
@@ -529,10 +531,43 @@ def table_title(family: str, track: str) -> str:
     return f"{TASKS[family].id_prefix} (task `{family}`), {TRACKS[track].title} track"
 
 
-def _section_body(family: str, track: str, docs: list[tuple[Path, dict[str, Any]]]) -> str:
+def repository_of(entries_dir: Path) -> Path:
+    """The repository an entries folder belongs to (``<repo>/leaderboard/entries``): where run policies resolve."""
+    return Path(entries_dir).resolve().parent.parent
+
+
+def verified(doc: dict[str, Any], repository: Path) -> bool:
+    """A result its table ranks: ranked by its settings (:func:`is_ranked`) and re-scorable from committed files.
+
+    :func:`dexbench.eval.verification.proof_issues` says what a re-score needs; CI re-scores every such entry.
+    """
+    from dexbench.eval.verification import proof_issues
+
+    return is_ranked(doc) and not proof_issues(doc, repository)
+
+
+SELF_REPORTED_HEADER = (
+    "\nSelf-reported results (the track's settings, but CI cannot re-score them from committed files, so they "
+    "are not ranked):\n\n| method | split | final success mean [95% CI] | IQM [95% CI] | runs x episodes "
+    "| not verified because | entry |\n|---|---|---|---|---|---|---|\n"
+)
+
+
+def _self_reported_row(path: Path, doc: dict[str, Any], repository: Path) -> str:
+    from dexbench.eval.verification import proof_issues
+
+    agg = doc["aggregates"]
+    cells = [escape_cell(doc["method"]["name"]), escape_cell(doc["task"]["split"]),
+             _fmt_ci(agg["final_success"]["mean"]), _fmt_ci(agg["final_success"]["iqm"]), _runs_episodes(doc),
+             escape_cell("; ".join(proof_issues(doc, repository))), f"`{escape_cell(path.name)}`"]  # fmt: skip
+    return "| " + " | ".join(cells) + " |\n"
+
+
+def _section_body(family: str, track: str, docs: list[tuple[Path, dict[str, Any]]], repository: Path) -> str:
     if not docs:
         return f"No entries yet for the {family} task on the {track} track.\n"
-    ranked = [(p, d) for p, d in docs if is_ranked(d)]
+    ranked = [(p, d) for p, d in docs if verified(d, repository)]
+    self_reported = [(p, d) for p, d in docs if is_ranked(d) and not verified(d, repository)]
     unranked = [(p, d) for p, d in docs if not is_ranked(d)]
     notes = engine_notes(docs)
     text = ""
@@ -542,7 +577,9 @@ def _section_body(family: str, track: str, docs: list[tuple[Path, dict[str, Any]
         text += "".join(_ranked_row(rank, row, notes, track) for rank, row in enumerate(rows, start=1))
         text += improvement_table(rows)
     else:
-        text += "No ranked entries yet (every entry below uses a custom object list or non-default settings).\n"
+        text += "No ranked entries yet (no entry below uses the track's settings and can be re-scored).\n"
+    if self_reported:
+        text += SELF_REPORTED_HEADER + "".join(_self_reported_row(p, d, repository) for p, d in self_reported)
     if unranked:
         text += UNRANKED_HEADER + "".join(_unranked_row(p, d, notes) for p, d in unranked)
     return text
@@ -558,7 +595,8 @@ def build_sections(entries_dir: Path | None = None) -> list[tuple[tuple[str, str
     _check_no_duplicates(docs)
     for path, doc in docs:
         groups[table_key(doc)].append((path, doc))  # validated: a known family and track
-    return [(key, table_title(*key), _section_body(*key, docs)) for key, docs in groups.items()]
+    repository = repository_of(entries_dir)
+    return [(key, table_title(*key), _section_body(*key, docs, repository)) for key, docs in groups.items()]
 
 
 def build_table(entries_dir: Path | None = None) -> str:
@@ -569,5 +607,6 @@ def build_table(entries_dir: Path | None = None) -> str:
 
 __all__ = [
     "DEFAULT_ROOT", "LeaderboardError", "ResultValidationError", "build_sections", "build_table", "entries_folder",
-    "entry_name", "escape_cell", "is_ranked", "score_dict", "submit", "table_key", "table_title",
+    "entry_name", "escape_cell", "is_ranked", "repository_of", "score_dict", "submit", "table_key", "table_title",
+    "verified",
 ]  # fmt: skip
