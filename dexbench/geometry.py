@@ -31,6 +31,7 @@ import numpy as np
 
 from dexbench import hand
 from dexbench.checks import is_int
+from dexbench.dynamics import CURRENT, Dynamics
 from dexbench.rotations import euler_to_quat, quat_to_mat
 from dexbench_assets.original_mass import original_mass_from_metadata
 from dexbench_assets.params import COLLISION_MODES, CollisionMode  # the one definition; re-exported here
@@ -190,8 +191,8 @@ class ObjectGeometry:
             unit vertex normals (arrays ``vertices``, ``normals``; mesh frame); ``None`` for geometry built
             by hand (scene studies), which then has no ``sampling="vertices"`` point set.
         metadata: the entry's metadata (source checksum, verified flag, hull counts, ...).
-        mass_rule: how ``mass`` and ``inertia`` were computed: :data:`MASS_RULE` for every geometry
-            :func:`load_geometry` returns; geometry built by hand states its own.
+        mass_rule: how ``mass`` and ``inertia`` were computed (:data:`dexbench.dynamics.MASS_RULES`):
+            :data:`MASS_RULE` for the current env version's geometry; geometry built by hand states its own.
     """
 
     name: str
@@ -242,49 +243,69 @@ def _floats(values: Any) -> tuple[float, ...]:
     return tuple(float(v) for v in values)
 
 
-def _from_asset(asset: Any, name: str, geom_euler: tuple[float, ...], collision: str, density: float) -> ObjectGeometry:
+def _mass_properties(asset: Any, rule: str, density: float) -> tuple[float, Any, Any]:
     meta = asset.metadata
-    original = original_mass_from_metadata(meta, density)
+    if rule == MASS_RULE:
+        original = original_mass_from_metadata(meta, density)
+        return float(original.mass), original.center_of_mass, original.inertia
+    if rule == "mujoco-legacy":
+        return float(meta["mass"]), meta["center_of_mass"], meta["inertia"]
+    pieces = meta.get("collision_mass_properties")
+    if not isinstance(pieces, Mapping) or not pieces:
+        import trimesh
+
+        from dexbench_assets.processing import pieces_mass_properties
+
+        hulls = [trimesh.load(str(p), file_type="stl", force="mesh", process=False) for p in asset.collision_meshes]
+        pieces = pieces_mass_properties(hulls, density)  # an entry written before the pieces' record
+    return float(pieces["mass"]), pieces["center_of_mass"], pieces["inertia"]
+
+
+def _from_asset(
+    asset: Any, name: str, geom_euler: tuple[float, ...], collision: str, density: float, rule: str = MASS_RULE
+) -> ObjectGeometry:
+    meta = asset.metadata
+    mass, com, inertia = _mass_properties(asset, rule, density)
     return ObjectGeometry(
         name=name,
         collision=collision,
         visual_mesh=Path(asset.visual_mesh),
         collision_meshes=tuple(Path(p) for p in asset.collision_meshes),
         geom_euler=_floats(geom_euler),
-        mass=float(original.mass),
-        center_of_mass=_floats(original.center_of_mass),
-        inertia=tuple(_floats(row) for row in original.inertia),
+        mass=float(mass),
+        center_of_mass=_floats(com),
+        inertia=tuple(_floats(row) for row in inertia),
         bounds=tuple(_floats(row) for row in meta["bounds"]),
         vertices_file=Path(asset.vertices_file),
         metadata=dict(meta),
-        mass_rule=MASS_RULE,
+        mass_rule=rule,
     )
 
 
-_GEOMETRIES: dict[tuple[str, str], ObjectGeometry] = {}
+_GEOMETRIES: dict[tuple[str, str, Dynamics], ObjectGeometry] = {}
 _POINT_SETS: dict[tuple[Path, str, bool, str], PointSet] = {}
 _LOCK = threading.Lock()
 
 
-def load_geometry(name: str, collision: CollisionMode = "coacd") -> ObjectGeometry:
+def load_geometry(name: str, collision: CollisionMode = "coacd", dynamics: Dynamics = CURRENT) -> ObjectGeometry:
     """The prepared geometry of object ``name``, cached per process; no hand scene is compiled.
 
-    Reads the cache entry (building it first if missing: that build is the asset pipeline's). The mass
-    properties are the original engine's (:data:`MASS_RULE`), from the entry's legacy mesh inertia.
+    Reads the cache entry of ``dynamics``' pipeline parameters (building it first if missing: that build is the
+    asset pipeline's). The mass properties follow ``dynamics.mass_rule``: by default the original engine's
+    (:data:`MASS_RULE`), from the entry's legacy mesh inertia; past env versions' rules on request.
     """
     from dexbench.objects import get_object
-    from dexbench_assets import PipelineParams, prepare
+    from dexbench_assets import prepare
 
     check_collision_mode(collision)
     object_spec = get_object(name)
-    key = (object_spec.name, collision)
+    key = (object_spec.name, collision, dynamics)
     with _LOCK:
         cached = _GEOMETRIES.get(key)
         if cached is None:
-            asset = prepare(object_spec.mesh_request(), PipelineParams(collision=collision))
-            cached = _GEOMETRIES[key] = _from_asset(
-                asset, object_spec.name, object_spec.geom_euler, collision, object_spec.density
-            )
+            asset = prepare(object_spec.mesh_request(), dynamics.pipeline_params(collision))
+            cached = _GEOMETRIES[key] = _from_asset(asset, object_spec.name, object_spec.geom_euler, collision,
+                                                    object_spec.density, dynamics.mass_rule)  # fmt: skip
         return cached
 
 

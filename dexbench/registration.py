@@ -47,28 +47,43 @@ def env_id(object_name: str, task: str | TaskSpec = DEFAULT_TASK, version: int |
     return get_task(task).env_id(object_name, version)
 
 
-def _register(env: str, entry_point: str, spec: TaskSpec, kwargs: dict) -> None:
-    if env not in gym.registry:
-        gym.register(
-            id=env, entry_point=entry_point, vector_entry_point=VECTOR_ENTRY_POINT,
-            max_episode_steps=spec.max_episode_steps, kwargs={"task": spec.name, **kwargs},
-        )  # fmt: skip
+def _register(entry_point: str, spec: TaskSpec, label: str, kwargs: dict, past: bool = True) -> list[str]:
+    """Register ``label``'s id of every makeable version of ``spec`` (``past=False``: the current one only).
 
-
-def register_object_envs(object_name: str) -> list[str]:
-    """Register ``<Task>-<object_name>-v<N>`` for every task family (idempotent); return the ids."""
+    The current version's id has the vector entry point.
+    Each id's kwargs carry what the id fixes (``_registered``): ``make`` kwargs contradicting it are refused.
+    """
     ids = []
-    for spec in TASKS.values():
-        ids.append(spec.env_id(object_name))
-        _register(ids[-1], ENTRY_POINT, spec, {"object_name": object_name})
+    for version in spec.dynamics if past else (spec.version,):
+        env = spec.env_id(label, version)
+        ids.append(env)
+        if env in gym.registry:
+            continue
+        current = version == spec.version
+        fixed = {**kwargs, **({} if current else {"version": version})}
+        gym.register(
+            id=env, entry_point=entry_point, vector_entry_point=VECTOR_ENTRY_POINT if current else None,
+            max_episode_steps=spec.max_episode_steps,
+            kwargs={"task": spec.name, **fixed,
+                    "_registered": {"id": env, "task": spec.name, "version": version, **kwargs}},
+        )  # fmt: skip
     return ids
 
 
+def register_object_envs(object_name: str, past: bool = False) -> list[str]:
+    """Register ``<Task>-<object_name>-v<N>`` of every task family (idempotent); the ids.
+
+    ``past``: also every makeable past version (the benchmark objects' released ids; a custom object has only
+    the current version's).
+    """
+    return [i for spec in TASKS.values() for i in _register(ENTRY_POINT, spec, object_name,
+                                                            {"object_name": object_name}, past)]  # fmt: skip
+
+
 def register_all() -> list[str]:
-    """Register every family's ids of the 114 benchmark objects and its multi-object ids over the splits."""
-    ids = [i for name in ALL_OBJECTS for i in register_object_envs(name)]
+    """Register every family's ids (all makeable versions) of the 114 benchmark objects and of the splits."""
+    ids = [i for name in ALL_OBJECTS for i in register_object_envs(name, past=True)]
     for spec in TASKS.values():
         for label, split in MULTI_ENVS.items():
-            ids.append(spec.env_id(label))
-            _register(ids[-1], MULTI_ENTRY_POINT, spec, {"objects": split})
+            ids += _register(MULTI_ENTRY_POINT, spec, label, {"objects": split})
     return ids

@@ -15,6 +15,7 @@ import mujoco
 import numpy as np
 
 from dexbench import hand, scene
+from dexbench.dynamics import CURRENT, Dynamics
 from dexbench.geometry import COLLISION_MODES, CollisionMode, ObjectGeometry, check_collision_mode, load_geometry
 from dexbench.objects import ObjectSpec, get_object
 from dexbench.tasks.base import ACTION_DIM, SpawnFrame
@@ -45,20 +46,23 @@ class ObjectModel:
         return dict(self.geometry.metadata)
 
 
-_CACHE: dict[tuple[str, str], ObjectModel] = {}
-_SIMS: dict[tuple[str, str, float], ObjectSim] = {}
+_CACHE: dict[tuple[str, str, Dynamics], ObjectModel] = {}
+_SIMS: dict[tuple[str, str, float, Dynamics], ObjectSim] = {}
 _LOCK = threading.Lock()
 
 
-def object_model(name: str, collision: CollisionMode = "coacd") -> ObjectModel:
-    """The compiled scene for object ``name`` (prepares its asset first if needed); cached per process."""
+def object_model(name: str, collision: CollisionMode = "coacd", dynamics: Dynamics = CURRENT) -> ObjectModel:
+    """The compiled scene of object ``name`` under an env version's ``dynamics``; cached per process.
+
+    Prepares its asset first if needed.
+    """
     check_collision_mode(collision)
     object_spec = get_object(name)
-    key = (object_spec.name, collision)
+    key = (object_spec.name, collision, dynamics)
     with _LOCK:
         cached = _CACHE.get(key)
         if cached is None:
-            geometry = load_geometry(object_spec.name, collision)
+            geometry = load_geometry(object_spec.name, collision, dynamics)
             cached = _CACHE[key] = ObjectModel(object_spec, geometry, scene.build_model(geometry))
         return cached
 
@@ -181,10 +185,10 @@ def _derive_sim(obj: ObjectModel, spawn_clearance: float) -> ObjectSim:
     )  # fmt: skip
 
 
-def object_sim(name: str, collision: CollisionMode, spawn_clearance: float) -> ObjectSim:
+def object_sim(name: str, collision: CollisionMode, spawn_clearance: float, dynamics: Dynamics = CURRENT) -> ObjectSim:
     """The :class:`ObjectSim` of ``name`` (compiles its scene on first use in this process); cached."""
-    obj = object_model(name, collision)
-    key = (obj.object_spec.name, collision, float(spawn_clearance))
+    obj = object_model(name, collision, dynamics)
+    key = (obj.object_spec.name, collision, float(spawn_clearance), dynamics)
     with _LOCK:
         sim = _SIMS.get(key)
         if sim is None:

@@ -93,6 +93,7 @@ def _geometry_fields(res: ProcessResult, collision: list[str]) -> dict[str, Any]
         "extents": visual.extents.tolist(),
         "bounds": visual.bounds.tolist(),
         **res.compiled.mass_properties(),
+        "collision_mass_properties": res.pieces_mass,
         "visual_mesh": VISUAL_NAME,
         "collision_meshes": collision,
         "vertices_file": VERTICES_NAME,

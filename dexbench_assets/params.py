@@ -21,9 +21,10 @@ class PipelineParams:
             the full mesh, uncapped, as the original's single mesh geom).
         coacd_threshold: CoACD concavity threshold (lower = more, finer pieces, slower).
         coacd_seed: CoACD random seed (CoACD is deterministic for a fixed seed).
-        max_hull_vertices: optional cap on the vertex count of every CoACD piece (None: uncapped, the default;
-            ``convex_hull`` is never capped). ``benchmarks/hull_cap_study.py``: a 64 cap loses ~5% of the
-            pieces' volume (2.7 mm max surface deviation, median) for ~9% step time; not worth it.
+        max_hull_vertices: optional cap on the vertex count of every collision piece, CoACD's or the single
+            hull (None: uncapped, the default; 64 is env v0's, :data:`dexbench.dynamics.V0`).
+            ``benchmarks/hull_cap_study.py``: a 64 cap loses ~5% of the pieces' volume (2.7 mm max surface
+            deviation, median) for ~9% step time; not worth it for the current version.
         coacd_mcts_iterations, coacd_mcts_max_depth: CoACD's tree-search budget, lighter than its defaults
             (150, 3): 2-3x faster at equal fidelity (``benchmarks/coacd_mcts_study.py``).
         coacd_*: remaining CoACD knobs, fixed at CoACD's defaults.

@@ -39,6 +39,7 @@ class ProcessResult:
     fit_scale: float
     coacd_seconds: float
     repair: dict[str, Any] = field(default_factory=dict)
+    pieces_mass: dict[str, Any] = field(default_factory=dict)
 
 
 def load_mesh(data: bytes, label: str, file_type: str = "stl") -> trimesh.Trimesh:
@@ -186,14 +187,15 @@ def coacd_pieces(mesh: trimesh.Trimesh, params: Any) -> list[np.ndarray]:
 def collision_hulls(mesh: trimesh.Trimesh, params: Any, label: str) -> tuple[list[trimesh.Trimesh], float]:
     """Convex collision pieces of ``mesh`` for ``params``.
 
-    ``convex_hull``: the uncapped convex hull of the full mesh (what MuJoCo collides a mesh geom with).
+    ``convex_hull``: the convex hull of the full mesh (what MuJoCo collides a mesh geom with), uncapped unless
+    ``params.max_hull_vertices`` is set (env v0's 64-vertex hull).
     ``coacd``: CoACD's pieces (each capped to ``params.max_hull_vertices`` if set); slivers are dropped.
 
     Returns:
         The hulls and the seconds spent in CoACD (0 for ``convex_hull``).
     """
     if params.collision == "convex_hull":
-        hull = capped_hull(mesh.vertices, None)
+        hull = capped_hull(mesh.vertices, params.max_hull_vertices)
         if hull is None:
             raise InvalidMeshError(f"mesh file {label} has no convex hull with volume (flat mesh?)")
         return [hull], 0.0
@@ -243,8 +245,27 @@ def process_mesh(
     compiled = compile_mesh(binary_stl(raw), scale * factor, density, label)
     hulls, seconds = collision_hulls(mesh, params, label)
     return ProcessResult(
-        visual=mesh, hulls=hulls, compiled=compiled, fit_scale=factor, coacd_seconds=seconds, repair=info
+        visual=mesh, hulls=hulls, compiled=compiled, fit_scale=factor, coacd_seconds=seconds, repair=info,
+        pieces_mass=pieces_mass_properties(hulls, density),
     )
+
+
+def pieces_mass_properties(hulls: Sequence[trimesh.Trimesh], density: float) -> dict[str, Any]:
+    """Mass, centre of mass and inertia about it (mesh frame) summed over convex pieces at ``density``.
+
+    The ``collision-pieces`` mass rule of env v0 (:data:`dexbench.dynamics.V0`), from the pieces in float64 as
+    the pipeline builds them (recorded in the entry's metadata as ``collision_mass_properties``).
+    """
+    masses = np.array([density * h.volume for h in hulls])
+    coms = np.array([h.center_mass for h in hulls])
+    total = float(masses.sum())
+    com = (masses[:, None] * coms).sum(axis=0) / total
+    inertia = np.zeros((3, 3))
+    for h, m, c in zip(hulls, masses, coms, strict=True):
+        d = c - com
+        inertia += density * np.asarray(h.moment_inertia) + m * (np.dot(d, d) * np.eye(3) - np.outer(d, d))
+    inertia = 0.5 * (inertia + inertia.T)
+    return {"mass": total, "center_of_mass": com.tolist(), "inertia": inertia.tolist()}
 
 
 def binary_stl(mesh: trimesh.Trimesh) -> bytes:

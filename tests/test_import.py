@@ -43,7 +43,7 @@ def test_import_writes_nothing_and_loads_no_heavy_module(tmp_path):
     assert not result["home_exists"], "import dexbench created DEXBENCH_HOME"
     assert not home.exists()
     # every object and the Train/Test/All ids of every task family, registered by the import
-    assert result["ids"] == {"DexRotate": 114 + 3, "DexReorient": 114 + 3}
+    assert result["ids"] == {"DexRotate": (114 + 3) * 3, "DexReorient": (114 + 3) * 2}  # v0-v2, v1-v2
 
 
 @pytest.mark.parametrize(

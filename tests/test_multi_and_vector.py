@@ -17,7 +17,10 @@ FEW = ["cube", "mug", "dice"]
 def test_multi_ids_registered(task):
     for label, split in [("Train", "train"), ("Test", "test"), ("All", "all")]:
         spec = gym.spec(dexbench.env_id(label, task))
-        assert spec.kwargs == {"task": task, "objects": split} and spec.max_episode_steps == 100
+        fixed = {"task": task, "objects": split}
+        version = dexbench.TASKS[task].version
+        assert spec.kwargs == {**fixed, "_registered": {"id": spec.id, **fixed, "version": version}}
+        assert spec.max_episode_steps == 100
 
 
 def test_round_robin_visits_every_test_object():

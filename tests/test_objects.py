@@ -90,12 +90,15 @@ def test_every_id_registered(task):
         spec = gym.spec(dexbench.env_id(name, task))
         assert spec.id == f"{spec_of_task.id_prefix}-{name}-v{spec_of_task.version}"
         assert spec.max_episode_steps == 100
-        assert spec.kwargs == {"task": task, "object_name": name}
+        fixed = {"task": task, "object_name": name}
+        assert spec.kwargs == {**fixed, "_registered": {"id": spec.id, **fixed, "version": spec_of_task.version}}
         assert spec.vector_entry_point == VECTOR_ENTRY_POINT == "dexbench.vector.env:DexHandVectorEnv"
         json.dumps(spec.kwargs)
     for label, split in MULTI_ENVS.items():
         spec = gym.spec(dexbench.env_id(label, task))
-        assert spec.kwargs == {"task": task, "objects": split} and spec.vector_entry_point == VECTOR_ENTRY_POINT
+        fixed = {"task": task, "objects": split}
+        assert spec.kwargs == {**fixed, "_registered": {"id": spec.id, **fixed, "version": spec_of_task.version}}
+        assert spec.vector_entry_point == VECTOR_ENTRY_POINT
     prefix = spec_of_task.id_prefix + "-"
     assert sum(1 for i in gym.registry if i.startswith(prefix)) >= len(ALL_OBJECTS) + len(MULTI_ENVS)
     assert dexbench.ENV_VERSION == 2 == dexbench.get_task("rotate").version

@@ -58,8 +58,10 @@ def test_the_sample_is_drawn_from_the_entry_digest():
     ("change", "needle"),
     [
         (lambda d: d["libraries"].update(mujoco="4.2.0"), "run on mujoco 4.2.0; the lite track's engine is 4.1.0"),
-        (lambda d: d["runs"][0].update(policy="leaderboard/checkpoints/lite-v2/none/model.zip"),
-         "no committed policy folder"),
+        (
+            lambda d: d["runs"][0].update(policy="leaderboard/checkpoints/lite-v2/none/model.zip"),
+            "no committed policy folder",
+        ),
         (lambda d: d["runs"][0].update(policy="runs/mine/policy/model.zip"), "not a model.zip committed under"),
         (lambda d: d["runs"][0].update(policy="leaderboard/checkpoints/../../x/model.zip"), "not a model.zip"),
         (lambda d: d["runs"][0].update(policy="/abs/leaderboard/checkpoints/a/model.zip"), "not a model.zip"),

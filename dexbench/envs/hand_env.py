@@ -59,6 +59,20 @@ def check_render_args(render_mode: str | None, width: Any, height: Any, render_m
             raise ValueError(f"{name} must be an integer number of pixels in [1, 8192], got {value!r}")
 
 
+def check_registered(registered: Mapping[str, Any] | None, actual: Mapping[str, Any], suggestion: str) -> None:
+    """Refuse ``gymnasium.make`` kwargs that contradict the id (``DexRotate-cube-v2`` with ``object_name="mug"``).
+
+    ``registered`` holds the id and the values it fixes (registration puts them in its kwargs); ``suggestion`` is
+    what to make instead.
+    """
+    if not registered:
+        return
+    for key, value in registered.items():
+        if key != "id" and key in actual and actual[key] != value:
+            raise ValueError(f"{registered.get('id', 'this id')} is the env of {key}={value!r}, not "
+                             f"{key}={actual[key]!r}: make {suggestion} instead")  # fmt: skip
+
+
 def reset_error(name: str, sim: ObjectSim, config: TaskConfig) -> ResetError:
     """The error of an object that did not come to rest in ``config.max_reset_attempts`` attempts."""
     return ResetError(
@@ -96,6 +110,8 @@ class DexHandEnv(gym.Env):
             headless); ``render(camera=...)`` picks a camera of :data:`dexbench.scene.CAMERAS`.
         width: image width for rendering.
         height: image height for rendering.
+        version: the env version whose dynamics to simulate (default: the task's current one; past ones:
+            :mod:`dexbench.dynamics`); the registered ids set it.
     """
 
     metadata = {"render_modes": ["rgb_array", "depth_array"], "render_fps": 25}
@@ -110,14 +126,21 @@ class DexHandEnv(gym.Env):
         width: int = 256,
         height: int = 256,
         task: str | TaskSpec = DEFAULT_TASK,
+        version: int | None = None,
+        _registered: Mapping[str, Any] | None = None,
     ) -> None:
         self.task = get_task(task)
+        self.version = self.task.version if version is None else version
+        self.dynamics = self.task.dynamics_of(self.version)
+        check_registered(_registered, {"object_name": object_name, "version": self.version, "task": self.task.name},
+                         repr(self.task.env_id(str(object_name), self.version)))  # fmt: skip
         check_reward_type(reward_type)
         check_render_args(render_mode, width, height, self.metadata["render_modes"])
         check_collision_mode(collision)
         self._init_kwargs = dict(
             object_name=object_name, collision=collision, reward_type=reward_type, config=config,
             render_mode=render_mode, width=width, height=height, task=self.task.name,
+            **({} if self.version == self.task.version else {"version": self.version}),
         )  # fmt: skip
         self.config = self.task.config(config)
         self.reward_type = reward_type
@@ -133,7 +156,7 @@ class DexHandEnv(gym.Env):
     # ----------------------------------------------------------------------------------------------- model
     def _load(self, object_name: str) -> None:
         """Switch to the compiled scene of ``object_name``; models are shared per process, data kept per env."""
-        self._sim: ObjectSim = object_sim(object_name, self.collision, self.config.spawn_clearance)
+        self._sim: ObjectSim = object_sim(object_name, self.collision, self.config.spawn_clearance, self.dynamics)
         self.model = self._sim.model
         if self._sim.name not in self._datas:
             self._datas[self._sim.name] = mujoco.MjData(self.model)
@@ -238,7 +261,7 @@ class DexHandEnv(gym.Env):
         if not stages.place_object(m, d, sim.indices, sample, cfg):
             return False
         stages.settle(m, d, sim.ctrl_center, cfg)
-        return stages.settled(d, sim.indices, cfg)
+        return stages.settled(d, sim.indices, cfg, self.dynamics.settled_depth_check)
 
     def step(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
         """Apply joint-position targets for ``n_substeps`` physics steps (after a ``reset``)."""

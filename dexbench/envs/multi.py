@@ -7,8 +7,9 @@ from typing import Any, Literal
 
 import numpy as np
 
-from dexbench.envs.hand_env import DexHandEnv, check_seed
+from dexbench.envs.hand_env import DexHandEnv, check_registered, check_seed
 from dexbench.objects import get_object, objects_of
+from dexbench.tasks import DEFAULT_TASK, get_task
 
 ObjectSampling = Literal["uniform", "round_robin"]
 #: How a multi-object env picks each episode's object.
@@ -45,6 +46,12 @@ class DexHandMultiEnv(DexHandEnv):
         if not isinstance(objects, (str, Sequence)):
             raise TypeError(f"objects must be a split name or a list of object names, got {objects!r:.80}")
         objects = objects if isinstance(objects, str) else list(objects)
+        registered = env_kwargs.pop("_registered", None)
+        if registered:
+            task = get_task(env_kwargs.get("task", DEFAULT_TASK))
+            version = task.version if env_kwargs.get("version") is None else env_kwargs["version"]
+            instead = f"DexHandMultiEnv(objects={objects!r}, task={task.name!r}, version={version})"
+            check_registered(registered, {"objects": objects, "version": version, "task": task.name}, instead)
         names = objects_of(objects)
         if not names:
             raise ValueError("objects must name at least one object")

@@ -74,18 +74,20 @@ def dropped(data: mujoco.MjData, indices: ObjectIndices, config: TaskConfig) -> 
     return bool(data.xipos[indices.body, 2] < config.drop_height)
 
 
-def settled(data: mujoco.MjData, indices: ObjectIndices, config: TaskConfig) -> bool:
+def settled(data: mujoco.MjData, indices: ObjectIndices, config: TaskConfig, depth_check: bool = True) -> bool:
     """Accept an attempt: finite state, not dropped, and the object no deeper in the hand than the limit allows.
 
     The penetration is read from the contacts of the last settle substep and must be at most
     :data:`SETTLED_PENETRATION_SHARE` of ``max_penetration``. Placement keeps the object within
     ``max_penetration`` of the hand, but the settle steps can press it deeper for a moment (it lands while the
     fingers move to the zero action): such an attempt is rejected, so the documented limit holds after
-    ``reset`` with a margin.
+    ``reset`` with a margin. ``depth_check=False`` (env versions before v2) skips that last test.
     """
     finite = bool(np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all())
     if not finite or dropped(data, indices, config):
         return False
+    if not depth_check:
+        return True
     return penetration_depth(data, indices.geoms) <= SETTLED_PENETRATION_SHARE * config.max_penetration
 
 

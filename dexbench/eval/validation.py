@@ -28,10 +28,10 @@ from dexbench.eval.schema import SCHEMA_VERSION, UPGRADABLE_VERSIONS, objects_sh
 from dexbench.objects import SPLITS, UnknownObjectError, get_object
 from dexbench.tasks import TASKS, TaskSpec
 
-#: Env versions a result may name, per task family (each family's registered version).
-#: Env versions a result may name, per task: the current one and the family's past versions (superseded).
+#: Env versions a result may name, per task: the current one, the makeable past ones and the family's other past
+#: versions (past ones are superseded).
 KNOWN_ENV_VERSIONS: dict[str, tuple[int, ...]] = {
-    name: (*spec.past_versions, spec.version) for name, spec in TASKS.items()
+    name: tuple(sorted({*spec.past_versions, *spec.dynamics, spec.version})) for name, spec in TASKS.items()
 }
 TOLERANCE = 1e-9
 CONSISTENT = "aggregates consistent with raw counts"

@@ -13,11 +13,13 @@ import math
 import numbers
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from types import MappingProxyType
 from typing import Any, ClassVar, Literal, TypeVar
 
 import numpy as np
 from gymnasium import spaces
 
+from dexbench.dynamics import CURRENT, Dynamics
 from dexbench.hand import PALM_SURFACE_Z
 from dexbench.layout import GOAL_DIM, OBS_DIM
 from dexbench.rotations import quats_to_mats
@@ -248,7 +250,9 @@ class TaskSpec:
         success: success from the rotation angle (:func:`rotation_success`).
         reward: reward from success and angle (:func:`rotation_reward`).
         past_versions: earlier versions of the family whose result files stay readable (validated, shown on
-            the leaderboard as superseded, never ranked beside the current version); their ids are gone.
+            the leaderboard as superseded, never ranked beside the current version).
+        dynamics: every makeable version's physics (:class:`dexbench.dynamics.Dynamics`), the current one
+            included; a past version's ids stay registered and make envs with its own dynamics.
     """
 
     name: str
@@ -263,12 +267,26 @@ class TaskSpec:
     success: Callable[[Any, TaskConfig], Any] = field(default=rotation_success, repr=False)
     reward: Callable[[Any, Any, RewardType], Any] = field(default=rotation_reward, repr=False)
     past_versions: tuple[int, ...] = ()
+    dynamics: Mapping[int, Dynamics] = field(default_factory=lambda: MappingProxyType({}))
 
     def __post_init__(self) -> None:
         for name in ("version", "max_episode_steps"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < (name != "version"):
                 raise ValueError(f"TaskSpec.{name} must be an integer (>= 1 for steps), got {value!r}")
+        dynamics = dict(self.dynamics) or {self.version: CURRENT}
+        if max(dynamics) != self.version or dynamics[self.version] != CURRENT:
+            raise ValueError(f"TaskSpec.dynamics must map the current version v{self.version} to the current "
+                             "dynamics and no later version")  # fmt: skip
+        object.__setattr__(self, "dynamics", MappingProxyType(dict(sorted(dynamics.items()))))
+
+    def dynamics_of(self, version: int | None = None) -> Dynamics:
+        """The physics of ``version`` (default: the current); ``ValueError`` naming the makeable versions."""
+        version = self.version if version is None else version
+        if isinstance(version, bool) or version not in self.dynamics:
+            known = ", ".join(f"v{v}" for v in self.dynamics)
+            raise ValueError(f"task {self.name!r} has no version {version!r}; its versions are {known}")
+        return self.dynamics[version]
 
     def env_id(self, label: str, version: int | None = None) -> str:
         """``<id_prefix>-<label>-v<version>`` (label: an object name or ``Train``/``Test``/``All``)."""

@@ -20,7 +20,8 @@ Version history:
 - ``v2``: ``DexRotate-v2``'s dynamics: the object's mass and inertia are the original engine's (density 567
   times the equivalent-inertia box's volume, inertia scaled alike, centre of mass unchanged) and its reset
   check (an attempt resting deeper than 0.8 x ``max_penetration`` after settling is rejected). Everything else
-  is v1's. v1 ids are no longer registered: making one raises gymnasium's ``DeprecatedEnv`` naming the v2 id.
+  is v1's. v1 ids stay makeable with v1's dynamics (:data:`dexbench.dynamics.V1`; as ``DexRotate``'s past
+  versions: gymnasium's out-of-date warning, no ``vector_entry_point``).
 
 RNG draw order on the env's ``np_random`` (part of the version's contract): per reset attempt, 1. the initial
 angle ``rng.uniform(*init_angle_range)``, 2. its axis ``rng.uniform(-1, 1, size=3)``, 3. position noise
@@ -36,6 +37,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from dexbench.dynamics import V1, V2
 from dexbench.tasks.base import AttemptSample, SpawnFrame, TaskConfig, TaskSpec
 
 
@@ -96,4 +98,5 @@ TASK = TaskSpec(
     sample_pose=sample_pose,
     sample_goal=sample_goal,
     doc=__doc__ or "",
+    dynamics={1: V1, 2: V2},
 )

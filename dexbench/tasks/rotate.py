@@ -22,8 +22,13 @@ Version history (an id's dynamics, observation and reward are a contract):
   1.61x (hammer) of v1's; 56 of 114 by more than 10%. The reset also rejects an attempt whose object, after
   the settle steps, rests deeper in the hand than 0.8 x ``max_penetration`` (the next attempt draws afresh), so
   the documented limit holds after ``reset``. Everything else is v1's (reset stages, the RNG draw order of each
-  attempt, observation, action mapping, reward). v1 ids are no longer registered (v1 dynamics are not kept): making one
-  raises gymnasium's ``DeprecatedEnv`` naming the v2 id.
+  attempt, observation, action mapping, reward).
+
+Every version stays makeable with its own dynamics (:mod:`dexbench.dynamics`: ``V0``, ``V1``, ``V2``), with
+gymnasium's out-of-date warning: ``DexRotate-<object>-v0`` and ``-v1`` and their multi-object ids. What the
+current code does for every version (not dynamics): non-finite actions raise, the config and ``reset``'s options
+are validated. A past version has no ``vector_entry_point``: ``gymnasium.make_vec`` steps its single envs
+(``SyncVectorEnv``), with the same dynamics.
 
 RNG draw order on the env's ``np_random`` (part of the version's contract): per reset attempt, 1. position
 noise ``rng.normal(0, position_noise, size=3)``, 2. initial yaw ``rng.uniform(*init_yaw_range)``; once, after
@@ -43,6 +48,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from dexbench.dynamics import V0, V1, V2
 from dexbench.rotations import yaw_quat
 from dexbench.tasks.base import AttemptSample, SpawnFrame, TaskConfig, TaskSpec
 
@@ -134,4 +140,5 @@ TASK = TaskSpec(
     sample_goal=sample_goal,
     doc=__doc__ or "",
     past_versions=(1,),
+    dynamics={0: V0, 1: V1, 2: V2},
 )

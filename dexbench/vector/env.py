@@ -22,7 +22,7 @@ from dexbench import scene
 from dexbench.backends import DEFAULT_BACKEND, backend_class, check_backend
 from dexbench.backends.base import SimBackend
 from dexbench.checks import is_int
-from dexbench.envs.hand_env import check_render_args
+from dexbench.envs.hand_env import check_registered, check_render_args
 from dexbench.envs.multi import OBJECT_SAMPLINGS, ObjectSampling
 from dexbench.geometry import CollisionMode, check_collision_mode
 from dexbench.objects import get_object, objects_of
@@ -107,8 +107,12 @@ class DexHandVectorEnv(VectorEnv):
         task: str | TaskSpec = DEFAULT_TASK,
         backend: str = DEFAULT_BACKEND,
         backend_options: Mapping[str, Any] | None = None,
+        _registered: Mapping[str, Any] | None = None,
     ) -> None:
         self.task = get_task(task)
+        actual = {"object_name": object_name, "objects": objects, "task": self.task.name, "version": self.task.version}
+        instead = f"DexHandVectorEnv(num_envs, object_name=..., objects=..., task={self.task.name!r})"
+        check_registered(_registered, {k: v for k, v in actual.items() if v is not None}, instead)
         if max_episode_steps == "task":
             max_episode_steps = self.task.max_episode_steps
         self._check_args(num_envs, object_sampling, max_episode_steps)
