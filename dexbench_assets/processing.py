@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import io
+import math
+import os
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -160,12 +162,82 @@ def capped_hull(points: np.ndarray, max_vertices: int | None) -> trimesh.Trimesh
     return hull
 
 
-def coacd_pieces(mesh: trimesh.Trimesh, params: Any) -> list[np.ndarray]:
-    """Run CoACD on ``mesh`` with the knobs of ``params``; return each piece's vertices."""
+#: Seconds one CoACD decomposition may take (env ``DEXBENCH_COACD_TIMEOUT``; ``0``: no limit). The slowest
+#: benchmark object takes ~140 s on one core here.
+ENV_COACD_TIMEOUT = "DEXBENCH_COACD_TIMEOUT"
+DEFAULT_COACD_TIMEOUT = 1800.0
+
+
+def coacd_timeout() -> float | None:
+    """The CoACD time limit in seconds (``None``: none), from :data:`ENV_COACD_TIMEOUT`."""
+    raw = os.environ.get(ENV_COACD_TIMEOUT, "").strip()
+    if not raw:
+        return DEFAULT_COACD_TIMEOUT
+    try:
+        value = float(raw)
+    except ValueError:
+        raise InvalidMeshError(f"{ENV_COACD_TIMEOUT}={raw!r}: give the seconds one CoACD run may take, or 0 for no "
+                               "limit") from None  # fmt: skip
+    if not math.isfinite(value) or value < 0:
+        raise InvalidMeshError(f"{ENV_COACD_TIMEOUT}={raw!r}: give a non-negative number of seconds (0: no limit)")
+    return value or None
+
+
+def coacd_pieces(mesh: trimesh.Trimesh, params: Any, label: str = "mesh") -> list[np.ndarray]:
+    """Run CoACD on ``mesh`` with the knobs of ``params``; return each piece's vertices.
+
+    With a time limit (:func:`coacd_timeout`) the run happens in a child Python process, killed at the limit with
+    an error naming it (the child imports nothing of the caller's script); without one, in this process.
+    """
+    vertices = np.asarray(mesh.vertices, dtype=np.float64)
+    faces = np.asarray(mesh.faces, dtype=np.int64)
+    limit = coacd_timeout()
+    if limit is None:
+        return _run_coacd(vertices, faces, params)
+    import dataclasses
+    import json
+    import subprocess
+    import sys
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix="dexbench-coacd-") as tmp:
+        folder = Path(tmp)
+        np.savez(folder / "mesh.npz", vertices=vertices, faces=faces)
+        (folder / "params.json").write_text(json.dumps(dataclasses.asdict(params)))
+        code = ("import sys; from dexbench_assets.processing import _coacd_child; _coacd_child(sys.argv[1])")
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(__file__).resolve().parents[1]),
+                                                             os.environ.get("PYTHONPATH", "")])}  # fmt: skip
+        try:
+            done = subprocess.run([sys.executable, "-c", code, tmp], capture_output=True, text=True, env=env,
+                                  timeout=limit, check=False)  # fmt: skip
+        except subprocess.TimeoutExpired:
+            raise InvalidMeshError(f"CoACD on {label} ran past its time limit of {limit:g} s; raise "
+                                   f"{ENV_COACD_TIMEOUT} (seconds, 0: none) or use collision='convex_hull'"
+                                   ) from None  # fmt: skip
+        if done.returncode != 0:
+            last = (done.stderr.strip().splitlines() or [f"exit status {done.returncode}"])[-1]
+            raise InvalidMeshError(f"CoACD on {label} failed: {last}")
+        with np.load(folder / "pieces.npz") as pieces:
+            return [pieces[f"p{i}"] for i in range(len(pieces.files))]
+
+
+def _coacd_child(folder: str) -> None:
+    """The child process's side of :func:`coacd_pieces`: read the mesh and params, write the pieces."""
+    import json
+    from types import SimpleNamespace
+
+    with np.load(Path(folder) / "mesh.npz") as mesh:
+        vertices, faces = mesh["vertices"], mesh["faces"]
+    params = SimpleNamespace(**json.loads((Path(folder) / "params.json").read_text()))
+    parts = _run_coacd(vertices, faces, params)
+    np.savez(Path(folder) / "pieces.npz", **{f"p{i}": v for i, v in enumerate(parts)})
+
+
+def _run_coacd(vertices: np.ndarray, faces: np.ndarray, params: Any) -> list[np.ndarray]:
     import coacd
 
     coacd.set_log_level("error")
-    cmesh = coacd.Mesh(np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64))
+    cmesh = coacd.Mesh(vertices, faces)
     parts = coacd.run_coacd(
         cmesh,
         threshold=params.coacd_threshold,
@@ -200,7 +272,7 @@ def collision_hulls(mesh: trimesh.Trimesh, params: Any, label: str) -> tuple[lis
             raise InvalidMeshError(f"mesh file {label} has no convex hull with volume (flat mesh?)")
         return [hull], 0.0
     start = time.perf_counter()
-    pieces = coacd_pieces(mesh, params)
+    pieces = coacd_pieces(mesh, params, label)
     seconds = time.perf_counter() - start
     hulls = [h for h in (capped_hull(p, params.max_hull_vertices) for p in pieces) if h is not None]
     if hulls:

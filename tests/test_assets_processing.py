@@ -191,3 +191,31 @@ def test_coacd_is_deterministic(tmp_path: Path, monkeypatch: pytest.MonkeyPatch)
         )
         assert assets[1].metadata["hull_count"] >= 2
     assert digests[0] == digests[1]
+
+
+def test_coacd_runs_under_a_time_limit(monkeypatch):
+    """CoACD runs in a child process killed at DEXBENCH_COACD_TIMEOUT, with an error naming the variable."""
+    import time
+
+    import numpy as np
+    import trimesh
+
+    from dexbench_assets.errors import InvalidMeshError
+    from dexbench_assets.params import PipelineParams
+    from dexbench_assets.processing import _run_coacd, coacd_pieces
+
+    mesh = trimesh.creation.annulus(0.02, 0.04, 0.03)
+    params = PipelineParams()
+    inline = _run_coacd(np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int64), params)
+    child = coacd_pieces(mesh, params, "annulus")
+    assert len(child) == len(inline) and all(np.array_equal(a, b) for a, b in zip(child, inline, strict=True))
+    monkeypatch.setenv("DEXBENCH_COACD_TIMEOUT", "0.05")
+    start = time.perf_counter()
+    with pytest.raises(InvalidMeshError, match=r"CoACD on annulus ran past its time limit of 0.05 s; raise "
+                                               r"DEXBENCH_COACD_TIMEOUT"):  # fmt: skip
+        coacd_pieces(mesh, params, "annulus")
+    assert time.perf_counter() - start < 10
+    for bad in ("soon", "-1", "nan"):
+        monkeypatch.setenv("DEXBENCH_COACD_TIMEOUT", bad)
+        with pytest.raises(InvalidMeshError, match="DEXBENCH_COACD_TIMEOUT="):
+            coacd_pieces(mesh, params, "annulus")
