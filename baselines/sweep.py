@@ -109,17 +109,54 @@ def pretrain_encoder(spec: SweepSpec, job: Job, out: Path, log: Callable[[str], 
 class SweepJob:
     """The submitit callable of a job: :func:`run_job`, requeued on pre-emption (it resumes from its folder)."""
 
-    def __init__(self, spec: SweepSpec, job: Job, out: Path) -> None:
+    def __init__(self, spec: SweepSpec, job: Job, out: Path, driver_pid: int | None = None) -> None:
         self.spec, self.job, self.out = spec, job, Path(out)
+        self.driver_pid = driver_pid
 
     def __call__(self) -> str:  # noqa: D102
+        driver = getattr(self, "driver_pid", None)
+        if driver is not None:
+            _exit_with(driver, self.job.key)
         return str(run_job(self.spec, self.job, self.out))
 
     def checkpoint(self) -> Any:
         """The pre-emption hook of submitit: resubmit the same job (the run folder holds its progress)."""
         import submitit
 
-        return submitit.helpers.DelayedSubmission(SweepJob(self.spec, self.job, self.out))
+        return submitit.helpers.DelayedSubmission(SweepJob(self.spec, self.job, self.out, self.driver_pid))
+
+
+#: Seconds between a local job's checks that its sweep driver is alive.
+DRIVER_WATCH_S = 2.0
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _exit_with(driver_pid: int, key: str) -> None:
+    """End this local job's process when its sweep driver is gone (killed, even by SIGKILL).
+
+    The run keeps its last checkpoint (written atomically), so running the sweep again resumes it; nothing is left
+    training alone, holding the run folder's lock. Slurm jobs outlive their driver by design (they are not watched).
+    """
+    import sys
+    import threading
+
+    def watch() -> None:
+        while _alive(driver_pid):
+            time.sleep(DRIVER_WATCH_S)
+        print(f"dexbench sweep: the driver (pid {driver_pid}) is gone; job {key} stops (run the sweep again to "
+              "resume it)", file=sys.stderr, flush=True)  # fmt: skip
+        os._exit(3)
+
+    threading.Thread(target=watch, name="dexbench-driver-watch", daemon=True).start()
 
 
 def make_executor(kind: str, spec: SweepSpec, out: Path) -> Any:
@@ -141,12 +178,53 @@ def make_executor(kind: str, spec: SweepSpec, out: Path) -> Any:
     return executor
 
 
+def check_finished_run(spec: SweepSpec, job: Job, run_dir: Path, checkpoint: Path) -> None:
+    """Refuse a finished run that is not ``job``'s run (``SweepSpecError`` naming the field and the folder).
+
+    A job's key names its method, objects subset and seed; this checks everything else that defines the run: task,
+    variant, the objects themselves, seed, env settings and every config field a resume may not change, from the
+    run folder's ``run.json`` (else, when only the exported checkpoint is left, from its policy card).
+    """
+    from baselines.configs import BUDGETS
+    from baselines.run_folder import RESUME_MAY_CHANGE, RunFolderError, read_run
+    from dexbench.eval.card import PolicyCardError, card_beside
+
+    asked = json.loads(json.dumps({"task": spec.task, "variant": job.method.variant, "objects": list(job.objects),
+                                   "seed": job.seed, "env_kwargs": dict(BUDGETS[spec.budget].env_kwargs or {}),
+                                   "config": spec.config(job).to_dict()}))  # fmt: skip
+    try:
+        if (run_dir / "run.json").is_file():
+            where, stored = run_dir, read_run(run_dir)
+        else:
+            where, card = checkpoint, card_beside(checkpoint / "model.zip")
+            if card is None:
+                return  # a bare model: nothing recorded to compare
+            stored = {"task": card.task, "variant": card.training.get("variant"),
+                      "objects": card.training.get("objects"), "seed": card.training.get("seed"),
+                      "config": card.hyperparameters.get("config", {})}  # fmt: skip
+    except (RunFolderError, PolicyCardError) as err:
+        raise SweepSpecError(str(err)) from None
+    fields = [(key, stored[key], asked[key]) for key in ("task", "variant", "objects", "seed", "env_kwargs")
+              if key in stored]  # fmt: skip
+    old, new = stored.get("config") or {}, asked["config"]
+    fields += [(name, old.get(name), new.get(name)) for name in sorted(set(old) | set(new))
+               if name not in RESUME_MAY_CHANGE]  # fmt: skip
+    for name, have, want in fields:
+        if have != want:
+            raise SweepSpecError(f"{where}: a finished run of {job.key} with {name} {have!r:.120}, but the spec "
+                                 f"now asks {want!r:.120}; give the sweep another --out, or move the run away to "
+                                 "train it anew")  # fmt: skip
+
+
 def run_jobs(spec: SweepSpec, out: Path, executor: str = "local", max_parallel: int | None = None,
              log: Callable[[str], None] = print) -> dict[str, Path]:  # fmt: skip
     """Run every unfinished job (at most ``max_parallel`` at once on the local executor); checkpoints by job key."""
     jobs = spec.jobs()
     folders = {j.key: spec.checkpoints(out) / j.key for j in jobs}
     done = {key: folder for key, folder in folders.items() if (folder / "model.zip").is_file()}
+    for job in jobs:  # a finished run is reused only when it is this job's run (the spec may have changed)
+        if job.key in done:
+            check_finished_run(spec, job, Path(out) / "runs" / job.key, done[job.key])
     todo = [j for j in jobs if j.key not in done]
     if done:
         log(f"{len(done)} of {len(jobs)} runs already finished: skipped")
@@ -156,12 +234,13 @@ def run_jobs(spec: SweepSpec, out: Path, executor: str = "local", max_parallel: 
             done[job.key] = _result(job.key, ex.submit(SweepJob(spec, job, out)))
         return done
     limit = len(todo) if executor == "slurm" else max(1, max_parallel or 1)
+    driver = os.getpid()  # local jobs watch it and stop when it is gone
     running: dict[str, Any] = {}
     queue = list(todo)
     while queue or running:
         while queue and len(running) < limit:
             job = queue.pop(0)
-            running[job.key] = ex.submit(SweepJob(spec, job, out))
+            running[job.key] = ex.submit(SweepJob(spec, job, out, driver if executor == "local" else None))
             log(f"submitted {job.key} ({running[job.key].job_id})")
         for key, handle in list(running.items()):
             if handle.done():

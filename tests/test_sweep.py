@@ -206,3 +206,75 @@ def test_the_cli_and_a_sweep_resolve_the_same_config(budget):
                 control = Method(variant, objects, "x", clean=clean, point_features="constant")
                 assert spec.config(Job("k", control, objects, 0)) == _config(args, n), (budget, clean)
     assert BUDGETS["paper"].clean(BUDGETS["paper"].configs["geometry"]).collision == "coacd"
+
+
+def test_a_finished_run_of_another_definition_is_never_reused(tmp_path):
+    """A job key counts its objects; the run folder's run.json is checked for everything else before any work."""
+    from baselines.configs import BUDGETS
+    from baselines.run_folder import run_meta, write_run
+    from baselines.sweep_spec import SweepSpecError
+
+    spec = load_spec(_spec(tmp_path, TINY.replace("seeds = [0, 1]", "seeds = [0]")))
+    out = tmp_path / "sweep"
+    for job in spec.jobs():  # as a finished sweep leaves them
+        run = out / "runs" / job.key
+        run.mkdir(parents=True)
+        write_run(run, run_meta(task=spec.task, variant=job.method.variant, objects=list(job.objects), seed=job.seed,
+                                budget=spec.budget, config=spec.config(job).to_dict(), encoder=None, finetune=False,
+                                env_kwargs=dict(BUDGETS[spec.budget].env_kwargs or {})))  # fmt: skip
+        (out / "checkpoints" / job.key).mkdir(parents=True)
+        (out / "checkpoints" / job.key / "model.zip").write_bytes(b"")  # its exported checkpoint: finished
+    assert sorted(run_jobs(spec, out, "debug", log=lambda _: None)) == sorted(j.key for j in spec.jobs())
+    changed = load_spec(_spec(tmp_path, TINY.replace('["cube", "mug"]', '["cube", "knife"]'), "changed.toml"))
+    assert [j.key for j in changed.jobs()][0] == "multitask-2objects-s0"  # the same key
+    with pytest.raises(SweepSpecError, match=r"multitask-2objects-s0 with objects \['cube', 'mug'\], but the spec"):
+        run_jobs(changed, out, "debug", log=lambda _: None)
+    other = load_spec(_spec(tmp_path, TINY.replace("seeds = [0, 1]", "seeds = [0]").replace(
+        'budget = "smoke"', 'budget = "short"'), "other.toml"))  # fmt: skip
+    with pytest.raises(SweepSpecError, match=r"multitask-2objects-s0 with \w+ .*, but the spec now asks"):
+        run_jobs(other, out, "debug", log=lambda _: None)
+
+
+def _processes_mentioning(text: str) -> list[int]:
+    pids = []
+    for proc in Path("/proc").iterdir():
+        try:
+            if proc.name.isdigit() and text in (proc / "cmdline").read_bytes().decode(errors="replace"):
+                pids.append(int(proc.name))
+        except OSError:
+            continue
+    return pids
+
+
+@pytest.mark.skipif(not Path("/proc/self/cmdline").exists(), reason="reads /proc to find the job's process")
+def test_a_local_job_stops_when_its_driver_is_killed(tmp_path):
+    """SIGKILL to the driver alone: its job notices within seconds and stops (nothing trains on, holding the lock)."""
+    from baselines.sweep import DRIVER_WATCH_S
+
+    text = TINY.replace("seeds = [0, 1]", "seeds = [0]")
+    text = text.replace("total_env_steps = 200", "total_env_steps = 50000\ncheckpoint_every = 1000")
+    text = text.replace('[[methods]]\nvariant = "multitask"\nobjects = ["cube", "mug"]\n', "")
+    spec_path = _spec(tmp_path, text)
+    out = tmp_path / "sweep"
+    run = out / "runs" / "oracle-cube-s0"
+    cmd = [sys.executable, "-m", "dexbench.cli", "train", "sweep", str(spec_path), "--out", str(out)]
+    proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline and not (
+            (run / "progress.csv").is_file() and len((run / "progress.csv").read_text().splitlines()) >= 2
+        ):
+            time.sleep(0.2)
+        jobs = [pid for pid in _processes_mentioning(str(out / "submitit")) if pid != proc.pid]
+        assert jobs, "the job did not start training in 240 s"
+        proc.kill()  # the driver only: its job process is not signalled
+        proc.wait()
+        deadline = time.monotonic() + DRIVER_WATCH_S * 10
+        while time.monotonic() < deadline and any(Path(f"/proc/{pid}").exists() for pid in jobs):
+            time.sleep(0.2)
+        assert not [pid for pid in jobs if Path(f"/proc/{pid}").exists()], "the job trains on without its driver"
+    finally:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
