@@ -246,6 +246,14 @@ def _processes_mentioning(text: str) -> list[int]:
     return pids
 
 
+def _running(pid: int) -> bool:
+    """A live process (a zombie, ended but not yet reaped by its new parent, is not)."""
+    try:
+        return (Path(f"/proc/{pid}") / "stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
 @pytest.mark.skipif(not Path("/proc/self/cmdline").exists(), reason="reads /proc to find the job's process")
 def test_a_local_job_stops_when_its_driver_is_killed(tmp_path):
     """SIGKILL to the driver alone: its job notices within seconds and stops (nothing trains on, holding the lock)."""
@@ -270,9 +278,9 @@ def test_a_local_job_stops_when_its_driver_is_killed(tmp_path):
         proc.kill()  # the driver only: its job process is not signalled
         proc.wait()
         deadline = time.monotonic() + DRIVER_WATCH_S * 10
-        while time.monotonic() < deadline and any(Path(f"/proc/{pid}").exists() for pid in jobs):
+        while time.monotonic() < deadline and any(_running(pid) for pid in jobs):
             time.sleep(0.2)
-        assert not [pid for pid in jobs if Path(f"/proc/{pid}").exists()], "the job trains on without its driver"
+        assert not [pid for pid in jobs if _running(pid)], "the job trains on without its driver"
     finally:
         try:
             os.killpg(proc.pid, signal.SIGKILL)
