@@ -631,3 +631,20 @@ def test_asset_digest_is_the_same_for_two_preparations_of_one_object(tmp_path, m
         out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
         digests.append(out.stdout.strip().splitlines()[-1])
     assert digests[0] == digests[1] and len(digests[0]) == 64
+
+
+def test_a_factorys_identity_covers_its_packages_data_files(tmp_path, monkeypatch):
+    """A resume never reuses units of a factory whose package's data (weights it loads) changed."""
+    import sys
+
+    from dexbench.eval.provenance import policy_identity
+
+    package = tmp_path / "datapolicy"
+    package.mkdir()
+    (package / "__init__.py").write_text("def make(obs_space, act_space, seed):\n    raise NotImplementedError\n")
+    (package / "weights.bin").write_bytes(b"\x00" * 16)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.delitem(sys.modules, "datapolicy", raising=False)
+    before = policy_identity("datapolicy:make")
+    (package / "weights.bin").write_bytes(b"\x01" * 16)
+    assert policy_identity("datapolicy:make") != before

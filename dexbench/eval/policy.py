@@ -46,6 +46,8 @@ LOADER_GROUP = "dexbench.policy_loaders"
 SB3_ALGORITHMS = ("DDPG", "TD3", "SAC", "PPO", "A2C", "DQN")
 #: Most source files of a factory's package hashed for its code digest (beyond: its own module file only).
 MAX_CODE_FILES = 500
+#: Most bytes a factory's package may hold for all of them to enter its identity (else its module file only).
+MAX_CODE_BYTES = 512 * 2**20
 
 
 class PolicyError(RuntimeError):
@@ -348,9 +350,11 @@ def model_path(spec: str) -> Path | None:
 
 
 def code_files(module_name: str) -> list[Path]:
-    """The source files of a factory's code: every ``.py`` file of its top-level package, else its module file.
+    """The files a factory's code may read: every regular file of its top-level package, else its module file.
 
-    A package with more than :data:`MAX_CODE_FILES` files (a large library) counts only the module's own file.
+    Source and data alike (weights it loads from its folder), not ``__pycache__``. A package with more than
+    :data:`MAX_CODE_FILES` files or :data:`MAX_CODE_BYTES` bytes (a large library) counts only the module's own
+    file.
     """
     module = sys.modules.get(module_name)
     if module is None:
@@ -362,11 +366,19 @@ def code_files(module_name: str) -> list[Path]:
     roots = list(getattr(top, "__path__", None) or [])
     if not roots:
         return [Path(own)]
+    import stat
+
     files: list[Path] = []
+    size = 0
     for folder, dirs, names in os.walk(roots[0]):
         dirs[:] = sorted(d for d in dirs if d != "__pycache__")
-        files += [Path(folder) / n for n in sorted(names) if n.endswith(".py")]
-        if len(files) > MAX_CODE_FILES:
+        for name in sorted(names):
+            path = Path(folder) / name
+            mode = os.lstat(path)
+            if stat.S_ISREG(mode.st_mode) and not name.endswith((".pyc", ".pyo")):
+                files.append(path)
+                size += mode.st_size
+        if len(files) > MAX_CODE_FILES or size > MAX_CODE_BYTES:
             return [Path(own)]
     return files
 
