@@ -349,8 +349,9 @@ def _cmd_leaderboard_verify(args: argparse.Namespace) -> int:
 
 
 def _cmd_leaderboard_build(args: argparse.Namespace) -> int:
-    from dexbench.eval.leaderboard import build_table, entries_folder
+    from dexbench.eval.leaderboard import entries_folder
     from dexbench.eval.outputs import check_out_path, is_stdout, write_output
+    from dexbench.eval.tables import build_table
 
     entries = entries_folder(args.root)
     inputs = sorted(entries.glob("*.json"))

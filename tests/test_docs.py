@@ -9,6 +9,7 @@ from __future__ import annotations
 import functools
 import http.server
 import importlib
+import json
 import os
 import shutil
 import subprocess
@@ -267,7 +268,8 @@ def test_leaderboard_rows(server: str, browser) -> None:
     """Per task and track: one row per ranked method in the ranked table, then the probability-of-improvement
     matrix (two or more ranked methods on the held-out split), then one row per other entry (custom subsets,
     superseded) in a last table."""
-    from dexbench.eval.leaderboard import build_sections, is_ranked, table_key
+    from dexbench.eval.leaderboard import is_ranked, table_key
+    from dexbench.eval.tables import build_sections
     from dexbench.eval.validation import load_result
 
     entries = [load_result(p) for p in (REPO / "leaderboard" / "entries").glob("*.json")]
@@ -284,7 +286,7 @@ def test_leaderboard_rows(server: str, browser) -> None:
             tables = containers.nth(n).locator("table")
             count = bool(ranked) + (len(tested) >= 2) + bool(unranked)
             assert tables.count() == count, key
-            for index, methods, column in ((0, ranked, 1), (count - 1, unranked, 0)):  # rank, then method
+            for index, methods, column in ((0, ranked, 1), (count - 1, unranked, 1)):  # after the rank or number
                 if not methods:
                     continue
                 rows = tables.nth(index).locator("tbody tr")
@@ -296,6 +298,35 @@ def test_leaderboard_rows(server: str, browser) -> None:
             assert _broken_images(page) == [] and page.locator("img[src*='success_per_object']").count() >= 1
     finally:
         page.close()
+
+
+#: Tallest leaderboard table row at 1280 px, in lines of its text (a method name may wrap once).
+MAX_ROW_LINES = 2.6
+
+
+def test_leaderboard_rows_stay_short(server: str, browser) -> None:
+    """At 1280 px no leaderboard table row is taller than two lines: numbers never break, files are in lists.
+
+    ``DEXBENCH_DOCS_SHOTS=<folder>`` saves the page's screenshot there, and the tallest row of each table.
+    """
+    page = _open(browser, f"{server}/leaderboard.html")
+    try:
+        rows = page.evaluate("""() => Array.from(document.querySelectorAll('.leaderboard-table table')).map(t => {
+            const td = t.querySelector('tbody td');
+            const line = parseFloat(getComputedStyle(td).lineHeight) || 1.5 * parseFloat(getComputedStyle(td).fontSize);
+            const heights = Array.from(t.querySelectorAll('tbody tr')).map(r => r.getBoundingClientRect().height);
+            return {line, tallest: Math.max(...heights), rows: heights.length,
+                    head: t.querySelector('thead').innerText.slice(0, 40)};
+        })""")
+        shots = os.environ.get("DEXBENCH_DOCS_SHOTS")
+        if shots:
+            Path(shots).mkdir(parents=True, exist_ok=True)
+            page.screenshot(path=str(Path(shots) / "leaderboard-1280.png"), full_page=True)
+            (Path(shots) / "leaderboard-rows.json").write_text(json.dumps(rows, indent=1))
+    finally:
+        page.close()
+    tall = [r for r in rows if r["tallest"] > MAX_ROW_LINES * r["line"]]
+    assert rows and not tall, f"leaderboard rows taller than {MAX_ROW_LINES} lines at 1280 px: {tall}"
 
 
 def test_gallery_screenshot(server: str, browser, tmp_path: Path) -> None:

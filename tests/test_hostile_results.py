@@ -20,8 +20,9 @@ from dexbench.cli import main
 from dexbench.eval import EvalSettings, MethodInfo, PolicyError, RunRecord, build_result, evaluate
 from dexbench.eval.card import PolicyCard, PolicyCardError
 from dexbench.eval.harness import checked_action, evaluation_identity
-from dexbench.eval.leaderboard import LeaderboardError, build_sections, build_table, escape_cell, submit
+from dexbench.eval.leaderboard import LeaderboardError, submit
 from dexbench.eval.protocol import episode_seeds
+from dexbench.eval.tables import build_sections, build_table, escape_cell
 from dexbench.eval.validation import ResultValidationError, load_result, parse_result, validate_result
 
 TESTS = Path(__file__).resolve().parent

@@ -12,7 +12,8 @@ import pytest
 import dexbench
 from dexbench.cli import main
 from dexbench.eval import EvalSettings, MethodInfo, RunRecord, build_result, evaluate
-from dexbench.eval.leaderboard import LeaderboardError, build_table, escape_cell, submit
+from dexbench.eval.leaderboard import LeaderboardError, submit
+from dexbench.eval.tables import build_table, escape_cell
 from dexbench.eval.validation import ResultValidationError, load_result, validate_result
 from dexbench.tasks import get_task
 
@@ -91,7 +92,7 @@ def test_build_ranks_only_default_protocol_splits(tmp_path, root, per_object, mo
     assert "scripted\\_policy:make" in self_reported and "not a model.zip committed under" in self_reported
     monkeypatch.setattr("dexbench.eval.leaderboard.is_default_protocol", lambda *a: False)
     table = build_table(root / "entries")
-    assert "| 1 |" not in table and "collision=convex\\_hull" in table.split("Unranked")[1]
+    assert "held-out IQM [95% CI]" not in table and "collision=convex\\_hull" in table.split("Unranked")[1]
 
 
 def test_cells_are_escaped():
@@ -137,8 +138,9 @@ def test_build_out_into_a_file_path_is_an_error(tmp_path, root, capsys):
 
 
 def test_one_table_per_task_and_track(tmp_path, root, per_object, monkeypatch):
-    from dexbench.eval.leaderboard import entry_name, table_title
+    from dexbench.eval.leaderboard import entry_name
     from dexbench.eval.protocol import TRACKS, track_offers
+    from dexbench.eval.tables import table_title
     from dexbench.tasks import TASKS
 
     empty = build_table(root / "entries")
@@ -201,14 +203,18 @@ def test_a_past_env_version_validates_but_is_never_ranked(tmp_path, per_object, 
     for i, entry in enumerate(old["results"]):
         entry["env_id"] = old["task"]["env_ids"][i] = entry["env_id"].rsplit("-v", 1)[0] + "-v1"
     assert validate_result(old) and superseded(old) == "env v1, superseded by v2" and not is_ranked(old)
+    for entry in old["results"]:  # v0 is makeable too: its results validate, superseded
+        entry["env_id"] = old["task"]["env_ids"][old["results"].index(entry)] = entry["env_id"][:-1] + "0"
     old["task"]["env_version"] = 0
-    with pytest.raises(ResultValidationError, match="v0 does not exist"):
+    assert validate_result(old) and superseded(old) == "env v0, superseded by v2" and not is_ranked(old)
+    old["task"]["env_version"] = 7
+    with pytest.raises(ResultValidationError, match="v7 does not exist"):
         validate_result(old)
 
 
 def test_the_probability_of_improvement_pairs_objects_by_name():
     """A valid result may list its objects in any order: the table pairs the same objects either way."""
-    from dexbench.eval.leaderboard import improvement_table
+    from dexbench.eval.tables import improvement_table
 
     entries = Path(__file__).resolve().parents[1] / "leaderboard" / "entries"
     docs = [load_result(entries / f"{name}--lite-v1-test.json")

@@ -10,9 +10,10 @@ from pathlib import Path
 import pytest
 
 from dexbench.cli import main
-from dexbench.eval.leaderboard import build_sections, entry_name, is_ranked, superseded
+from dexbench.eval.leaderboard import entry_name, is_ranked, superseded
 from dexbench.eval.policy import model_sha256
 from dexbench.eval.protocol import LITE2_ENV_KWARGS, LITE_ENV_KWARGS, TRACKS, training_issues
+from dexbench.eval.tables import build_sections
 from dexbench.eval.validation import ResultValidationError, load_result, validate_result
 from dexbench.objects import LITE_TRAIN_OBJECTS, SPLITS, TRAIN_OBJECTS
 
@@ -127,7 +128,7 @@ def test_lite_table_lists_the_v1_references_as_superseded():
     assert ("reorient", "lite") not in sections
     body = sections[("rotate", "lite")].replace("\\(", "(").replace("\\)", ")").replace("\\+", "+")
     for name in V1_METHODS:
-        assert f"| {name} | DDPG+HER |" in body or f"| {name} | {name} |" in body, name
+        assert f"| {name} | lite |" in body and f"| {name} | test |" in body, name  # the unranked table
     assert body.count("Lite track v1, superseded by v2") == len(_v1_entries())
 
 

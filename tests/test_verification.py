@@ -6,8 +6,9 @@ from pathlib import Path
 
 import pytest
 
-from dexbench.eval.leaderboard import build_table, is_ranked, verified
+from dexbench.eval.leaderboard import is_ranked, verified
 from dexbench.eval.policy import model_sha256
+from dexbench.eval.tables import build_table
 from dexbench.eval.verification import SAMPLE_OBJECTS, entry_digest, proof_issues, rescore, sample_objects
 
 ROOT = Path(__file__).resolve().parents[1]

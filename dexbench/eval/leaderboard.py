@@ -1,17 +1,15 @@
-"""The leaderboard: validated result files in ``<root>/entries/`` and Markdown tables, one per task and track.
+"""The leaderboard's storage and verdicts: validated result files in ``<root>/entries/``, what ranks and why.
 
-Entries are grouped by (task family, track): every family of :data:`dexbench.tasks.TASKS` on every track of
-:data:`~dexbench.eval.protocol.TRACKS` gets its section, which says so when it has no entries. Within one,
-ranked: results on a split (train/test/all) with the track's episodes, steps and env settings that CI can
-re-score from committed files (:mod:`dexbench.eval.verification`); such results that it cannot are listed as
-self-reported. Everything else
-(custom object lists, non-default env settings such as ``convex_hull`` collision) goes to a second, unranked
-table. Every cell taken from a file is escaped for Markdown and HTML (no forged rows, no markup).
+Entries are grouped by (task family, track). A result ranks when it is on a split its track ranks, with the
+track's episodes, steps and env settings and training within its rules (:func:`is_ranked`), and CI can re-score
+it from committed files (:func:`verified`, :mod:`dexbench.eval.verification`); one with the settings that
+cannot be re-scored is self-reported; everything else (custom object lists, non-default settings, past
+definitions) is unranked. ``submit`` adds a file, refusing invalid ones and duplicates. The Markdown tables are
+:mod:`dexbench.eval.tables`'.
 """
 
 from __future__ import annotations
 
-import html
 import os
 import re
 import stat
@@ -20,7 +18,6 @@ from pathlib import Path
 from typing import Any
 
 from dexbench.eval.protocol import (
-    BOOTSTRAP,
     DEFAULT_TRACK,
     TRACKS,
     is_default_protocol,
@@ -30,29 +27,14 @@ from dexbench.eval.protocol import (
 from dexbench.eval.results import write_json_atomic
 from dexbench.eval.validation import ResultValidationError, load_result, result_task, result_track
 from dexbench.objects import SPLITS
-from dexbench.tasks import DEFAULT_TASK, TASKS
+from dexbench.tasks import DEFAULT_TASK
 
 #: The leaderboard folder, relative to the working directory (a checkout's root); entries in ``entries/``.
 DEFAULT_ROOT = Path("leaderboard")
-_MARKDOWN_SPECIALS = re.compile(r"([\\`*_\[\]|~])")
-#: Longest text of one table cell (longer text is cut, with an ellipsis).
-MAX_CELL = 120
 
 
 class LeaderboardError(ValueError):
     """A missing leaderboard folder or a refused submission (one line)."""
-
-
-def escape_cell(value: Any, limit: int = MAX_CELL) -> str:
-    """Text safe in a Markdown table cell and in the HTML it renders to: one line, specials escaped.
-
-    Text longer than ``limit`` characters is cut, with an ellipsis.
-    """
-    text = " ".join(str(value).split())  # newlines and control whitespace cannot start a new row
-    text = "".join(ch for ch in text if ch.isprintable())
-    if len(text) > limit:
-        text = text[: limit - 1] + "\u2026"
-    return html.escape(_MARKDOWN_SPECIALS.sub(r"\\\1", text), quote=True)
 
 
 def entries_folder(root: str | Path, create: bool = False) -> Path:
@@ -344,115 +326,6 @@ def engine_notes(docs: list[tuple[Path, dict[str, Any]]]) -> dict[Path, str]:
     return notes
 
 
-def _fmt_ci(metric: dict[str, Any]) -> str:
-    lo, hi = metric["ci"]
-    return f"{metric['estimate']:.3f} [{lo:.3f}, {hi:.3f}]"
-
-
-def _env_steps(doc: dict[str, Any]) -> str:
-    steps = sorted({run["training_env_steps"] for run in doc["runs"]})
-    return f"{steps[0]:,}" if len(steps) == 1 else f"{steps[0]:,}-{steps[-1]:,}"
-
-
-def _runs_episodes(doc: dict[str, Any]) -> str:
-    return f"{len(doc['runs'])} x {doc['evaluation']['episodes_per_object']}"
-
-
-def _group_methods(docs: list[tuple[Path, dict[str, Any]]]) -> list[dict[str, Any]]:
-    methods: dict[str, dict[str, Any]] = {}
-    for path, doc in docs:
-        row = methods.setdefault(doc["method"]["name"], {"method": doc["method"], "splits": {}, "files": [],
-                                                         "paths": []})  # fmt: skip
-        row["splits"][doc["task"]["split"]] = doc
-        row["files"].append(path.name)
-        row["paths"].append(path)
-
-    def rank_key(row: dict[str, Any]) -> tuple[float, float, float, float]:
-        test = row["splits"].get("test")
-        if test is None:
-            return (1.0, 0.0, 0.0, 0.0)
-        fs = test["aggregates"]["final_success"]
-        return (0.0, -fs["iqm"]["estimate"], -fs["iqm"]["ci"][0], -fs["mean"]["estimate"])
-
-    return sorted(methods.values(), key=rank_key)
-
-
-RANKED_HEADER = (
-    "| rank | method | algorithm | observation | held-out IQM [95% CI] | held-out mean [95% CI] "
-    "| train IQM [95% CI] | gap | held-out drop rate | env steps per run | runs x episodes | engine, assets "
-    "| entries |\n"
-    "|---:|---|---|---|---|---|---|---:|---|---:|---|---|---|\n"
-)
-#: The engine cell of a result run on the protocol's engine and assets.
-SAME_ENGINE = "protocol"
-
-
-def _engine_cell(paths: list[Path], notes: dict[Path, str]) -> str:
-    texts = sorted({notes.get(p, "") for p in paths} - {""})
-    return escape_cell("; ".join(texts)) if texts else SAME_ENGINE
-
-
-def _gap(test: dict[str, Any] | None, train: dict[str, Any] | None) -> str:
-    if not (test and train):
-        return "-"
-    iqms = [doc["aggregates"]["final_success"]["iqm"]["estimate"] for doc in (train, test)]
-    gap = iqms[0] - iqms[1]
-    return f"{gap:+.3f}"
-
-
-def _ranked_row(
-    rank: int, row: dict[str, Any], notes: dict[Path, str] | None = None, track: str = DEFAULT_TRACK
-) -> str:
-    test, train = row["splits"].get("test"), row["splits"].get(TRACKS[track].train_split)
-    any_doc = test or train or next(iter(row["splits"].values()))
-    cells = [str(rank), escape_cell(row["method"]["name"]), escape_cell(row["method"]["algorithm"]),
-             escape_cell(row["method"]["observation"]),
-             _fmt_ci(test["aggregates"]["final_success"]["iqm"]) if test else "-",
-             _fmt_ci(test["aggregates"]["final_success"]["mean"]) if test else "-",
-             _fmt_ci(train["aggregates"]["final_success"]["iqm"]) if train else "-", _gap(test, train),
-             f"{test['aggregates']['drop_rate']['mean']['estimate']:.3f}" if test else "-",
-             _env_steps(any_doc), _runs_episodes(any_doc), _engine_cell(row["paths"], notes or {}),
-             ", ".join(f"`{escape_cell(f)}`" for f in sorted(row["files"]))]  # fmt: skip
-    return "| " + " | ".join(cells) + " |\n"
-
-
-def _by_name(results: list[dict[str, Any]], objects: list[str]) -> list[dict[str, Any]]:
-    """A result's per-object records in the order of ``objects`` (so two results pair the same objects)."""
-    index = {r["object"]: r for r in results}
-    return [index[name] for name in objects]
-
-
-def improvement_table(rows: list[dict[str, Any]]) -> str:
-    """Markdown: rliable's probability of improvement P(row > column) on the held-out objects.
-
-    One row and column per ranked method with held-out results; empty text for fewer than two.
-    """
-    from dexbench.eval.aggregates import score_matrix
-    from dexbench.eval.stats import probability_of_improvement
-
-    tested = [(row["method"]["name"], row["splits"]["test"]) for row in rows if "test" in row["splits"]]
-    if len(tested) < 2:
-        return ""
-    common = sorted(set.intersection(*({r["object"] for r in doc["results"]} for _, doc in tested)))
-    scores = {name: score_matrix(_by_name(doc["results"], common)) for name, doc in tested}  # aligned by name
-    names = [escape_cell(name) for name, _ in tested]
-    text = ("\nProbability of improvement on the held-out objects, P(row > column) [95% CI] (rliable: per object, "
-            "the share of run pairs where the row's run scores higher, ties one half, averaged over objects; "
-            "stratified bootstrap of the runs):\n\n")  # fmt: skip
-    text += "| P(row > column) | " + " | ".join(names) + " |\n|---|" + "---|" * len(names) + "\n"
-    for name, _ in tested:
-        cells = []
-        for other, _ in tested:
-            if other == name:
-                cells.append("-")
-                continue
-            ci = probability_of_improvement(scores[name], scores[other], reps=BOOTSTRAP["reps"],
-                                            level=BOOTSTRAP["level"], seed=BOOTSTRAP["seed"])  # fmt: skip
-            cells.append(f"{ci.estimate:.2f} [{ci.low:.2f}, {ci.high:.2f}]")
-        text += f"| {escape_cell(name)} | " + " | ".join(cells) + " |\n"
-    return text
-
-
 #: The format of ``dexbench leaderboard scores`` output.
 SCORES_FORMAT = "dexbench-scores/1"
 
@@ -491,46 +364,6 @@ def score_dict(docs: list[tuple[str, dict[str, Any]]], metric: str = "successes"
             "metric": metric, "objects": objects, "scores": scores}  # fmt: skip
 
 
-UNRANKED_HEADER = (
-    "\nUnranked results (a custom object list such as a single-object oracle, or non-default evaluation "
-    "settings):\n\n| method | algorithm | split | objects | settings | final success mean [95% CI] | IQM [95% CI] "
-    "| drop rate | training env steps per run | runs x episodes | engine, assets | entry |\n"
-    "|---|---|---|---|---|---|---|---|---:|---|---|---|\n"
-)
-
-
-def _unranked_row(path: Path, doc: dict[str, Any], notes: dict[Path, str] | None = None) -> str:
-    agg, ev = doc["aggregates"], doc["evaluation"]
-    objects = [r["object"] for r in doc["results"]]
-    listed = ", ".join(objects[:4]) + (f" (+{len(objects) - 4})" if len(objects) > 4 else "")
-    settings = ", ".join(f"{k}={v}" for k, v in sorted(ev["env_kwargs"].items()))
-    settings += f", {ev['episodes_per_object']} episodes x {ev['max_steps']} steps"
-    if superseded(doc):
-        settings = f"{superseded(doc)}; {settings}"
-    cells = [escape_cell(doc["method"]["name"]), escape_cell(doc["method"]["algorithm"]),
-             escape_cell(doc["task"]["split"]), escape_cell(listed), escape_cell(settings),
-             _fmt_ci(agg["final_success"]["mean"]), _fmt_ci(agg["final_success"]["iqm"]),
-             f"{agg['drop_rate']['mean']['estimate']:.3f}", _env_steps(doc), _runs_episodes(doc),
-             _engine_cell([path], notes or {}), f"`{escape_cell(path.name)}`"]  # fmt: skip
-    return "| " + " | ".join(cells) + " |\n"
-
-
-TABLE_NOTE = (
-    "Success = object within the env's success threshold of the goal at the last step of the episode; *gap* = "
-    "train minus held-out IQM (the generalisation gap; *train* is the track's training objects). Each "
-    "entry holds R independent training runs, each evaluated on every object with the protocol's fixed "
-    "episode seeds; IQM and mean over runs x objects with a 95% stratified bootstrap CI over runs within each "
-    "object (rliable). *engine, assets*: `protocol` when the result was run on its track's MuJoCo "
-    f"({', '.join(t + ' ' + spec.mujoco for t, spec in TRACKS.items())}) and this asset pipeline, else what "
-    "differs (such a result does not reproduce the others exactly). Generated by `dexbench leaderboard build`.\n\n"
-)
-
-
-def table_title(family: str, track: str) -> str:
-    """The heading of one table: the task's env ids and the track, e.g. ``DexRotate, full protocol track``."""
-    return f"{TASKS[family].id_prefix} (task `{family}`), {TRACKS[track].title} track"
-
-
 def repository_of(entries_dir: Path) -> Path:
     """The repository an entries folder belongs to (``<repo>/leaderboard/entries``): where run policies resolve."""
     return Path(entries_dir).resolve().parent.parent
@@ -546,67 +379,7 @@ def verified(doc: dict[str, Any], repository: Path) -> bool:
     return is_ranked(doc) and not proof_issues(doc, repository)
 
 
-SELF_REPORTED_HEADER = (
-    "\nSelf-reported results (the track's settings, but CI cannot re-score them from committed files, so they "
-    "are not ranked):\n\n| method | split | final success mean [95% CI] | IQM [95% CI] | runs x episodes "
-    "| not verified because | entry |\n|---|---|---|---|---|---|---|\n"
-)
-
-
-def _self_reported_row(path: Path, doc: dict[str, Any], repository: Path) -> str:
-    from dexbench.eval.verification import proof_issues
-
-    agg = doc["aggregates"]
-    cells = [escape_cell(doc["method"]["name"]), escape_cell(doc["task"]["split"]),
-             _fmt_ci(agg["final_success"]["mean"]), _fmt_ci(agg["final_success"]["iqm"]), _runs_episodes(doc),
-             escape_cell("; ".join(proof_issues(doc, repository))), f"`{escape_cell(path.name)}`"]  # fmt: skip
-    return "| " + " | ".join(cells) + " |\n"
-
-
-def _section_body(family: str, track: str, docs: list[tuple[Path, dict[str, Any]]], repository: Path) -> str:
-    if not docs:
-        return f"No entries yet for the {family} task on the {track} track.\n"
-    ranked = [(p, d) for p, d in docs if verified(d, repository)]
-    self_reported = [(p, d) for p, d in docs if is_ranked(d) and not verified(d, repository)]
-    unranked = [(p, d) for p, d in docs if not is_ranked(d)]
-    notes = engine_notes(docs)
-    text = ""
-    if ranked:
-        text += RANKED_HEADER
-        rows = _group_methods(ranked)
-        text += "".join(_ranked_row(rank, row, notes, track) for rank, row in enumerate(rows, start=1))
-        text += improvement_table(rows)
-    else:
-        text += "No ranked entries yet (no entry below uses the track's settings and can be re-scored).\n"
-    if self_reported:
-        text += SELF_REPORTED_HEADER + "".join(_self_reported_row(p, d, repository) for p, d in self_reported)
-    if unranked:
-        text += UNRANKED_HEADER + "".join(_unranked_row(p, d, notes) for p, d in unranked)
-    return text
-
-
-def build_sections(entries_dir: Path | None = None) -> list[tuple[tuple[str, str], str, str]]:
-    """``((task family, track), heading, Markdown body)`` of every table, in the order of ``TASKS`` and ``TRACKS``."""
-    entries_dir = Path(entries_dir) if entries_dir is not None else entries_folder(DEFAULT_ROOT)
-    groups: dict[tuple[str, str], list[tuple[Path, dict[str, Any]]]] = {
-        (family, track): [] for family in TASKS for track in TRACKS if track_offers(track, family)
-    }
-    docs = _entries(entries_dir)
-    _check_no_duplicates(docs)
-    for path, doc in docs:
-        groups[table_key(doc)].append((path, doc))  # validated: a known family and track
-    repository = repository_of(entries_dir)
-    return [(key, table_title(*key), _section_body(*key, docs, repository)) for key, docs in groups.items()]
-
-
-def build_table(entries_dir: Path | None = None) -> str:
-    """Markdown: per task and track, ranked methods (held-out IQM, its CI's low end, the mean), then the rest."""
-    sections = build_sections(entries_dir)
-    return TABLE_NOTE + "".join(f"## {heading}\n\n{body}\n" for _, heading, body in sections)
-
-
 __all__ = [
-    "DEFAULT_ROOT", "LeaderboardError", "ResultValidationError", "build_sections", "build_table", "entries_folder",
-    "entry_name", "escape_cell", "is_ranked", "repository_of", "score_dict", "submit", "table_key", "table_title",
-    "verified",
+    "DEFAULT_ROOT", "LeaderboardError", "ResultValidationError", "entries_folder", "entry_name", "is_ranked",
+    "repository_of", "score_dict", "submit", "table_key", "verified",
 ]  # fmt: skip

@@ -4,15 +4,9 @@ from __future__ import annotations
 
 from docgen_common import OUT, REPO, _write
 
-from dexbench.eval.leaderboard import (
-    TABLE_NOTE,
-    build_sections,
-    escape_cell,
-    reproduce_command,
-    table_key,
-    table_title,
-)
+from dexbench.eval.leaderboard import reproduce_command, table_key
 from dexbench.eval.protocol import TRACKS
+from dexbench.eval.tables import TABLE_NOTE, build_sections, escape_cell, table_title
 from dexbench.eval.validation import load_result
 from dexbench.tasks import TASKS
 
@@ -25,7 +19,7 @@ def leaderboard_entries() -> list[dict]:
 def gen_leaderboard() -> None:
     """The tables (``dexbench leaderboard build``) and success-per-object bar charts per task, track and split."""
     # The tables of `dexbench leaderboard build`, each in a styled container (headings stay outside it).
-    sections = build_sections(REPO / "leaderboard" / "entries")
+    sections = build_sections(REPO / "leaderboard" / "entries", notes=untrained_notes())
     _write(OUT / "leaderboard_table.md", TABLE_NOTE + "".join(
         f"## {heading}\n\n:::{{container}} leaderboard-table\n{body}:::\n\n" for _, heading, body in sections))
     entries = leaderboard_entries()
@@ -41,6 +35,24 @@ def gen_leaderboard() -> None:
         note = f"{len(entries)} entr{'y' if len(entries) == 1 else 'ies'} from {len(methods)} method(s): {per}.\n"
     _write(OUT / "leaderboard_note.md", note)
     _write(OUT / "success_figure.md", _success_figure(entries))
+
+
+def untrained_notes() -> dict[tuple[str, str], str]:
+    """Under the rotate task's full and hull tables: no trained entry yet, and what one costs (the sweeps' dry runs)."""
+    try:
+        from baselines.sweep import estimate
+        from baselines.sweep_spec import load_spec
+    except ImportError:  # the train extra is not installed: no figures to state
+        return {}
+    hours = {name: estimate(load_spec(REPO / "baselines" / "sweeps" / f"{name}.toml"))["core_hours"]
+             for name in ("paper_multitask", "paper_oracles")}  # fmt: skip
+    note = ("No trained method has an entry on this track yet. A reference here is trained at the paper's budget: "
+            "`dexbench train sweep baselines/sweeps/paper_multitask.toml --dry-run` estimates "
+            f"{hours['paper_multitask']:,.0f} CPU core-hours for vanilla and geometry-aware multi-task x 3 seeds "
+            f"(200M env steps each), and `paper_oracles.toml` {hours['paper_oracles']:,.0f} for the 85 oracles, at "
+            "this machine's measured rates; a GPU runs the paper's networks much faster "
+            "(`benchmarks/bench_gpu_paper_scale.sh`). The cheap trained references are on the Lite track.")  # fmt: skip
+    return {("rotate", "full"): note, ("rotate", "hull"): note}
 
 
 def literal_block(text: str) -> str:
