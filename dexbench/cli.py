@@ -288,7 +288,8 @@ def _add_eval_parser(sub: argparse._SubParsersAction) -> None:
     ev.add_argument("--hyperparameters", help="JSON object of the method's hyperparameters (default: the card's)")
     ev.add_argument("--compute-notes", help="free text on the compute used (one line, <= 500 characters)")
     ev.add_argument("--command-line", help=argparse.SUPPRESS)
-    ev.add_argument("--quiet", action="store_true", help="no progress bar")
+    ev.add_argument("--quiet", action="store_true",
+                    help="no progress (a bar on a terminal, else a line per finished run x object)")
     ev.set_defaults(func=_cmd_eval)
     ev.epilog = ("Ranked leaderboard entries use their track's settings: "
                  + "; ".join(f"{name} {dict(spec.env_kwargs)}" for name, spec in TRACKS.items()) + ".")  # fmt: skip

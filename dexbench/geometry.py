@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import dataclasses
 import threading
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -49,6 +49,7 @@ __all__ = [
     "normalize_clouds",
     "original_vertex_normals",
     "point_set",
+    "prepare_geometries",
 ]
 
 #: Most points per cloud (``PointCloudSettings.num_points``; a cloud of this size is 1.5 MB per observation).
@@ -307,6 +308,36 @@ def load_geometry(name: str, collision: CollisionMode = "coacd", dynamics: Dynam
             cached = _GEOMETRIES[key] = _from_asset(asset, object_spec.name, object_spec.geom_euler, collision,
                                                     object_spec.density, dynamics.mass_rule)  # fmt: skip
         return cached
+
+
+def prepare_geometries(names: Sequence[str], collision: CollisionMode = "coacd", dynamics: Dynamics = CURRENT) -> int:
+    """Prepare the cache entries of ``names`` that are missing, up front, with one overall progress bar.
+
+    A multi-object env calls this when it is made, so a cold cache's work (CoACD: seconds to minutes per object)
+    happens there, visibly, instead of inside the ``reset`` that first draws each object. With two or more missing,
+    it first says so in one line, with the command that prepares them ahead of time on every core. Returns how
+    many it prepared.
+    """
+    import sys
+
+    from dexbench.objects import SPLITS, get_object
+    from dexbench_assets.cache import cached_asset
+    from dexbench_assets.parallel import prepare_many
+
+    check_collision_mode(collision)
+    params = dynamics.pipeline_params(collision)
+    requests = [get_object(name).mesh_request() for name in names]
+    missing = [r for r in requests if cached_asset(r, params) is None]
+    if len(missing) >= 2:
+        split = next((k for k, v in SPLITS.items() if sorted(v) == sorted(names)), None)
+        which = f"--split {split}" if split else "--objects " + " ".join(r.name for r in missing[:3]) + (
+            " ..." if len(missing) > 3 else "")  # fmt: skip
+        ahead = (f"; ahead of time, on every core: dexbench assets prepare {which} --collision {collision} --jobs N"
+                 if dynamics == CURRENT else "")  # fmt: skip
+        print(f"dexbench: {len(missing)} of {len(names)} objects have no prepared {collision} geometry yet; "
+              f"preparing them now{ahead}", file=sys.stderr, flush=True)  # fmt: skip
+        prepare_many(missing, params, jobs=1, progress=sys.stderr.isatty())  # off a terminal, the line says it
+    return len(missing) if len(missing) >= 2 else 0
 
 
 def clear_cache() -> None:

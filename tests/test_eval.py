@@ -648,3 +648,18 @@ def test_a_factorys_identity_covers_its_packages_data_files(tmp_path, monkeypatc
     before = policy_identity("datapolicy:make")
     (package / "weights.bin").write_bytes(b"\x01" * 16)
     assert policy_identity("datapolicy:make") != before
+
+
+def test_eval_off_a_terminal_says_what_finished(tmp_path):
+    """Off a terminal (a log file), ``dexbench eval`` prints one line per finished run x object, no bar redraws."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "r.json"
+    argv = ["eval", "--policy", "zero", "--policy", "zero", "--objects", "cube", "mug", "--collision", "convex_hull",
+            "--episodes", "1", "--max-steps", "2", "--out", str(out)]  # fmt: skip
+    proc = subprocess.run([sys.executable, "-m", "dexbench.cli", *argv], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    lines = [line for line in proc.stderr.splitlines() if line.startswith("dexbench eval: ")]
+    assert len(lines) == 4 and lines[-1].startswith("dexbench eval: 4/4 units done (run ")
+    assert "\r" not in proc.stderr

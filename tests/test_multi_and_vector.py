@@ -187,3 +187,26 @@ def test_her_round_trip_on_batched_sb3_env():
     assert batch.rewards.numpy().ravel().tobytes() == reward.astype(np.float32).tobytes()
     assert (reward <= 0).all() and reward.min() < -0.05  # dense reward: minus the angle
     vec.close()
+
+
+def test_a_cold_cache_is_prepared_when_the_env_is_made(tmp_path):
+    """Making a multi-object env on a cold cache prepares its objects there, saying so with the command to run
+    ahead of time; reset never builds geometry. A warm cache says nothing."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import gymnasium as gym, dexbench\n"
+            "env = gym.make('DexRotate-Test-v2', collision='convex_hull')\n"
+            "from dexbench_assets.cache import cached_asset\n"
+            "from dexbench_assets.params import PipelineParams\n"
+            "print(all(cached_asset(dexbench.get_object(n).mesh_request(), PipelineParams(collision='convex_hull'))"
+            " is not None for n in dexbench.TEST_OBJECTS))\n")  # fmt: skip
+    env = dict(os.environ, DEXBENCH_HOME=str(tmp_path / "home"))
+    cold = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600)
+    assert cold.returncode == 0, cold.stderr
+    assert cold.stdout.strip().endswith("True")  # every object prepared by make, before any reset
+    assert ("29 of 29 objects have no prepared convex_hull geometry yet; preparing them now; ahead of time, on every "
+            "core: dexbench assets prepare --split test --collision convex_hull --jobs N") in cold.stderr
+    warm = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600)
+    assert warm.returncode == 0 and "no prepared" not in warm.stderr

@@ -8,6 +8,7 @@ from typing import Any, Literal
 import numpy as np
 
 from dexbench.envs.hand_env import DexHandEnv, check_registered, check_seed
+from dexbench.geometry import prepare_geometries
 from dexbench.objects import get_object, objects_of
 from dexbench.tasks import DEFAULT_TASK, get_task
 
@@ -55,6 +56,9 @@ class DexHandMultiEnv(DexHandEnv):
         names = objects_of(objects)
         if not names:
             raise ValueError("objects must name at least one object")
+        task = get_task(env_kwargs.get("task", DEFAULT_TASK))
+        version = task.version if env_kwargs.get("version") is None else env_kwargs["version"]
+        prepare_geometries(names, env_kwargs.get("collision", "coacd"), task.dynamics_of(version))
         self.objects: tuple[str, ...] = names
         self.object_sampling = object_sampling
         self._next_index = 0

@@ -439,7 +439,7 @@ def _evaluate(
     try:
         for (run, name), unit in _run_units(runs, objects[0], todo, settings, jobs, isolate, step_timeout):
             store.add(f"{run}/{name}", unit)
-            report()
+            report(f"run {run} on {name}: {unit['successes']}/{unit['episodes']} successes")
     finally:
         report(close=True)
     return [_object_record(name, settings, [store.units[f"{r}/{name}"] for r in range(len(runs))])
@@ -518,15 +518,20 @@ def _check_request(runs: list[PolicyLike], objects: list[str], jobs: int, step_t
 
 
 def _reporter(progress: Callable[[int, int], None] | bool, total: int, done: int) -> Callable[..., None]:
-    bar = None
-    if progress is True:
-        from tqdm.auto import tqdm
+    """``progress=True``: a tqdm bar on a terminal; off one (a log file, a CI job), one line per finished unit."""
+    import sys
 
-        # Only on a terminal (disable=None): in a log file every redraw is a line, the last one twice over.
-        bar = tqdm(total=total, initial=done, desc="dexbench eval", unit="unit", disable=None)
+    bar, lines = None, False
+    if progress is True:
+        if sys.stderr.isatty():
+            from tqdm.auto import tqdm
+
+            bar = tqdm(total=total, initial=done, desc="dexbench eval", unit="unit")
+        else:  # every redraw of a bar would be a line: say what finished instead
+            lines = True
     count = [done]
 
-    def report(close: bool = False) -> None:
+    def report(what: str = "", close: bool = False) -> None:
         if close:
             if bar is not None:
                 bar.close()
@@ -534,6 +539,8 @@ def _reporter(progress: Callable[[int, int], None] | bool, total: int, done: int
         count[0] += 1
         if bar is not None:
             bar.update(1)
+        elif lines:
+            print(f"dexbench eval: {count[0]}/{total} units done ({what})", file=sys.stderr, flush=True)
         elif callable(progress):
             progress(count[0], total)
 

@@ -24,7 +24,7 @@ from dexbench.backends.base import SimBackend
 from dexbench.checks import is_int
 from dexbench.envs.hand_env import check_registered, check_render_args
 from dexbench.envs.multi import OBJECT_SAMPLINGS, ObjectSampling
-from dexbench.geometry import CollisionMode, check_collision_mode
+from dexbench.geometry import CollisionMode, check_collision_mode, prepare_geometries
 from dexbench.objects import get_object, objects_of
 from dexbench.rotations import quat_angle
 from dexbench.scene_cache import ObjectSim, object_sim
@@ -129,6 +129,7 @@ class DexHandVectorEnv(VectorEnv):
         self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
         self.objects, self.object_sampling = self._object_choices(objects), object_sampling
         self._fixed = self._fixed_objects(object_name, objects)
+        prepare_geometries(sorted(set(self._fixed or self.objects or ())), collision)  # cold cache: up front, a bar
         self._sims: dict[str, ObjectSim] = {}
         for name in self._fixed or self.objects[:1]:
             self._sim(name)  # fixed objects compile up front (bad assets fail here); a pool's on first draw
