@@ -32,11 +32,16 @@ def _payload(model: Any, dtype: Any) -> dict[str, Any]:
         "format": FORMAT,
         "dtype": str(dtype).removeprefix("torch."),
         "actor": {k: (v.to(dtype) if v.is_floating_point() else v).cpu() for k, v in model.actor.state_dict().items()},
-        "normalizer": {"keys": list(norm.keys), "clip": norm.clip, "eps": norm.eps, "obs_clip": norm.obs_clip,
-                       "count": norm.count,
-                       "sum": {k: th.as_tensor(np.asarray(v, dtype=np.float64)) for k, v in norm.sum.items()},
-                       "sumsq": {k: th.as_tensor(np.asarray(v, dtype=np.float64)) for k, v in norm.sumsq.items()}},
-    }  # fmt: skip
+        "normalizer": {
+            "keys": list(norm.keys),
+            "clip": norm.clip,
+            "eps": norm.eps,
+            "obs_clip": norm.obs_clip,
+            "count": norm.count,
+            "sum": {k: th.as_tensor(np.asarray(v, dtype=np.float64)) for k, v in norm.sum.items()},
+            "sumsq": {k: th.as_tensor(np.asarray(v, dtype=np.float64)) for k, v in norm.sumsq.items()},
+        },
+    }
 
 
 def export_policy(model_zip: str | Path, out_dir: str | Path) -> Path:

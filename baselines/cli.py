@@ -17,8 +17,11 @@ from typing import Any
 from baselines.configs import BUDGETS, CLOUD_KINDS, LITE_ENCODER, POINT_FEATURES, encoder_overrides
 from dexbench_assets import COLLISION_MODES as COLLISIONS
 
-VARIANT_HELP = {"oracle": "single-object DDPG+HER oracle", "multitask": "vanilla multi-task DDPG+HER",
-                "geometry": "geometry-aware multi-task DDPG+HER (frozen pre-trained PointNet)"}  # fmt: skip
+VARIANT_HELP = {
+    "oracle": "single-object DDPG+HER oracle",
+    "multitask": "vanilla multi-task DDPG+HER",
+    "geometry": "geometry-aware multi-task DDPG+HER (frozen pre-trained PointNet)",
+}
 
 
 def _int_at_least(low: int, name: str):
@@ -54,22 +57,30 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=_int_at_least(0, "--seed"), default=0)
     p.add_argument("--run-dir", help="run folder (default runs/<task>-<variant>-...)")
     p.add_argument("--resume", action="store_true", help="continue from the run folder's latest checkpoint")
-    p.add_argument("--total-env-steps", type=_int_at_least(1, "--total-env-steps"),
-                   help="override the budget's env steps")  # fmt: skip
+    p.add_argument(
+        "--total-env-steps", type=_int_at_least(1, "--total-env-steps"), help="override the budget's env steps"
+    )
     p.add_argument("--collision", choices=COLLISIONS, help="override the budget's collision geometry")
     p.add_argument("--device", choices=("auto", "cpu", "cuda"), help="override the budget's device")
     p.add_argument("--rollouts-per-cycle", type=_int_at_least(1, "--rollouts-per-cycle"))
     p.add_argument("--num-envs", type=_int_at_least(1, "--num-envs"), help="parallel envs")
     p.add_argument("--replay-ratio", type=_positive_float, help="sampled per collected transition")
     p.add_argument("--batch-per-object", type=_int_at_least(1, "--batch-per-object"))
-    p.add_argument("--replay", choices=("original", "once"),
-                   help="override the budget's replay storage: each episode in T + 1 slots (the original) or once")
+    p.add_argument(
+        "--replay",
+        choices=("original", "once"),
+        help="override the budget's replay storage: each episode in T + 1 slots (the original) or once",
+    )
     p.add_argument("--easy", action="store_true", help="train on the task's easy preset (learning checks)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--threads", type=_int_at_least(1, "--threads"), default=1, help="torch threads on a CPU")
-    p.add_argument("--backend", choices=("cpu", "warp"), default="cpu",
-                   help="simulation backend of the training envs (warp: the warp extra; collection runs on its "
-                   "device, the networks on --device)")  # fmt: skip
+    p.add_argument(
+        "--backend",
+        choices=("cpu", "warp"),
+        default="cpu",
+        help="simulation backend of the training envs (warp: the warp extra; collection runs on its "
+        "device, the networks on --device)",
+    )
 
 
 def register(subparsers: Any) -> None:
@@ -92,26 +103,43 @@ def register(subparsers: Any) -> None:
         else:
             p.add_argument("--objects", nargs="+", help="training objects (default: the budget's)")
         if variant == "geometry":
-            p.add_argument("--encoder", help="checkpoint from `dexbench train encoder` (every point feature but "
-                           "constant needs one)")  # fmt: skip
+            p.add_argument(
+                "--encoder",
+                help="checkpoint from `dexbench train encoder` (every point feature but constant needs one)",
+            )
             p.add_argument("--finetune", action="store_true", help="train the encoder too (the paper's ablation)")
-            p.add_argument("--point-features", choices=POINT_FEATURES, help="the networks' point feature (default: "
-                           "the budget's): the encoder's per batch, cached at collection, or constant (the "
-                           "architecture control, observing no clouds)")  # fmt: skip
+            p.add_argument(
+                "--point-features",
+                choices=POINT_FEATURES,
+                help="the networks' point feature (default: "
+                "the budget's): the encoder's per batch, cached at collection, or constant (the "
+                "architecture control, observing no clouds)",
+            )
         else:
             p.set_defaults(encoder=None, finetune=False, point_features=None)
-        p.add_argument("--clean", action="store_true",
-                       help="not the original's quirks: each episode stored once, a one-output critic and eval-mode "
-                       "PointNet batch norm (geometry); CoACD collision on the paper budget")  # fmt: skip
+        p.add_argument(
+            "--clean",
+            action="store_true",
+            help="not the original's quirks: each episode stored once, a one-output critic and eval-mode "
+            "PointNet batch norm (geometry); CoACD collision on the paper budget",
+        )
     sw = sub.add_parser("sweep", help="run a grid of trainings (method x seed x objects) on submitit, then evaluate")
     sw.add_argument("spec", help="sweep spec (TOML, format dexbench-sweep/1; see baselines/sweeps/)")
     sw.add_argument("--out", help="sweep folder (default sweeps/<spec name>); a re-run continues it")
-    sw.add_argument("--executor", choices=("local", "slurm", "debug"), default="local",
-                    help="submitit executor: local processes (default), Slurm, or this process (debug)")  # fmt: skip
-    sw.add_argument("--max-parallel", type=_int_at_least(1, "--max-parallel"),
-                    help="jobs at once on the local executor (default: cores / resources.cpus_per_job)")  # fmt: skip
-    sw.add_argument("--eval-jobs", type=_int_at_least(1, "--eval-jobs"), help="evaluation workers (default: the "
-                    "spec's eval_jobs)")  # fmt: skip
+    sw.add_argument(
+        "--executor",
+        choices=("local", "slurm", "debug"),
+        default="local",
+        help="submitit executor: local processes (default), Slurm, or this process (debug)",
+    )
+    sw.add_argument(
+        "--max-parallel",
+        type=_int_at_least(1, "--max-parallel"),
+        help="jobs at once on the local executor (default: cores / resources.cpus_per_job)",
+    )
+    sw.add_argument(
+        "--eval-jobs", type=_int_at_least(1, "--eval-jobs"), help="evaluation workers (default: the spec's eval_jobs)"
+    )
     sw.add_argument("--dry-run", action="store_true", help="print the jobs and the compute they need; run nothing")
     sw.set_defaults(func=run_sweep_command)
     _add_encoder_parser(sub)
@@ -121,26 +149,45 @@ def _add_encoder_parser(sub: Any) -> None:
     """The ``train encoder`` subcommand."""
     enc = sub.add_parser("encoder", help="pre-train the PointNet encoder on the training objects")
     enc.add_argument("--out", default="runs/encoder")
-    enc.add_argument("--budget", choices=sorted(BUDGETS), default="paper",
-                     help="the training budget the encoder is for: its clouds (the original's on paper, surface "
-                     "points on the others); lite also takes the Lite track's pre-training (its 10 objects, "
-                     f"{LITE_ENCODER['samples_per_epoch']:,} samples per epoch, {LITE_ENCODER['num_points']}-point "
-                     "clouds)")  # fmt: skip
+    enc.add_argument(
+        "--budget",
+        choices=sorted(BUDGETS),
+        default="paper",
+        help="the training budget the encoder is for: its clouds (the original's on paper, surface "
+        "points on the others); lite also takes the Lite track's pre-training (its 10 objects, "
+        f"{LITE_ENCODER['samples_per_epoch']:,} samples per epoch, {LITE_ENCODER['num_points']}-point "
+        "clouds)",
+    )
     enc.add_argument("--clean", action="store_true", help="for a `--clean` run: surface clouds")
-    enc.add_argument("--objects", nargs="+", help="objects to train on (default: the budget's: the 85 training "
-                     "objects, or the Lite track's 10)")  # fmt: skip
+    enc.add_argument(
+        "--objects",
+        nargs="+",
+        help="objects to train on (default: the budget's: the 85 training objects, or the Lite track's 10)",
+    )
     enc.add_argument("--epochs", type=_int_at_least(1, "--epochs"))
     enc.add_argument("--samples-per-epoch", type=_int_at_least(1, "--samples-per-epoch"))
     enc.add_argument("--seed", type=_int_at_least(0, "--seed"), help="pre-training seed (default: 0)")
-    enc.add_argument("--num-points", type=_int_at_least(1, "--num-points"), help="points per cloud (default: "
-                     "the budget's: 128, or 16 on lite)")  # fmt: skip
-    enc.add_argument("--collision", choices=COLLISIONS, help="cache entry the point sets are read from (default "
-                     "convex_hull, which needs no CoACD; the clouds are of the visual mesh in every mode)")  # fmt: skip
-    enc.add_argument("--worker-streams", type=_int_at_least(0, "--worker-streams"), help="replay the original's "
-                     "DataLoader workers: each epoch restarts this many identical draw streams (the original: 4; "
-                     "default 0, one stream)")  # fmt: skip
-    enc.add_argument("--clouds", choices=CLOUD_KINDS, help="clouds to pre-train on (default: the "
-                     "budget's; with --clean, surface)")  # fmt: skip
+    enc.add_argument(
+        "--num-points",
+        type=_int_at_least(1, "--num-points"),
+        help="points per cloud (default: the budget's: 128, or 16 on lite)",
+    )
+    enc.add_argument(
+        "--collision",
+        choices=COLLISIONS,
+        help="cache entry the point sets are read from (default "
+        "convex_hull, which needs no CoACD; the clouds are of the visual mesh in every mode)",
+    )
+    enc.add_argument(
+        "--worker-streams",
+        type=_int_at_least(0, "--worker-streams"),
+        help="replay the original's "
+        "DataLoader workers: each epoch restarts this many identical draw streams (the original: 4; "
+        "default 0, one stream)",
+    )
+    enc.add_argument(
+        "--clouds", choices=CLOUD_KINDS, help="clouds to pre-train on (default: the budget's; with --clean, surface)"
+    )
     enc.add_argument("--threads", type=_int_at_least(1, "--threads"), default=2)
     enc.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto")
     enc.set_defaults(func=run_encoder)
@@ -152,9 +199,15 @@ def _config(args: argparse.Namespace, n_objects: int) -> Any:
     config = budget_config(args.budget, args.variant, n_objects)
     if args.clean:  # the budget's clean changes first: a flag below overrides them (--collision on paper --clean)
         config = BUDGETS[args.budget].clean(config)
-    overrides = {"total_env_steps": args.total_env_steps, "collision": args.collision, "device": args.device,
-                 "rollouts_per_cycle": args.rollouts_per_cycle, "num_envs": args.num_envs,
-                 "replay_ratio": args.replay_ratio, "batch_per_object": args.batch_per_object}  # fmt: skip
+    overrides = {
+        "total_env_steps": args.total_env_steps,
+        "collision": args.collision,
+        "device": args.device,
+        "rollouts_per_cycle": args.rollouts_per_cycle,
+        "num_envs": args.num_envs,
+        "replay_ratio": args.replay_ratio,
+        "batch_per_object": args.batch_per_object,
+    }
     config = config.replace(**{k: v for k, v in overrides.items() if v is not None})
     if args.point_features is not None:
         config = config.replace(point_features=args.point_features)
@@ -204,8 +257,9 @@ def run_train(args: argparse.Namespace) -> int:
         check_inputs(args.variant, objects, config, args.seed, args.encoder, args.task, args.finetune)
         budget = BUDGETS[args.budget]
         if budget.track is not None and args.task != "rotate":
-            raise ValueError(f"--budget {args.budget} trains the {budget.track} track's task, rotate; drop --task "
-                             f"{args.task}")  # fmt: skip
+            raise ValueError(
+                f"--budget {args.budget} trains the {budget.track} track's task, rotate; drop --task {args.task}"
+            )
         env_kwargs = easy_kwargs(args.task) if args.easy else budget.env_kwargs
         if args.backend != "cpu":
             from dexbench.backends import backend_class
@@ -216,15 +270,28 @@ def run_train(args: argparse.Namespace) -> int:
     label = args.object if args.variant == "oracle" else len(objects)
     run_dir = Path(args.run_dir or f"runs/{args.task}-{args.variant}-{label}-{args.budget}-s{args.seed}")
     try:
-        model = train(args.variant, run_dir, objects=objects, config=config, seed=args.seed, encoder=args.encoder,
-                      finetune=args.finetune, resume=args.resume, budget=args.budget, env_kwargs=env_kwargs,
-                      task=args.task, progress=not args.no_progress, threads=args.threads,
-                      backend=args.backend)  # fmt: skip
+        model = train(
+            args.variant,
+            run_dir,
+            objects=objects,
+            config=config,
+            seed=args.seed,
+            encoder=args.encoder,
+            finetune=args.finetune,
+            resume=args.resume,
+            budget=args.budget,
+            env_kwargs=env_kwargs,
+            task=args.task,
+            progress=not args.no_progress,
+            threads=args.threads,
+            backend=args.backend,
+        )
     except (ValueError, FileNotFoundError) as err:
         return _fail(err)
     # An oracle is evaluated on its own object; multi-task policies on the held-out split.
-    command = eval_command(run_dir, "test", objects if args.variant == "oracle" else None, args.task,
-                           BUDGETS[args.budget].track)  # fmt: skip
+    command = eval_command(
+        run_dir, "test", objects if args.variant == "oracle" else None, args.task, BUDGETS[args.budget].track
+    )
     print(f"saved {model}\nevaluate with:\n  {command}")
     return 0
 
@@ -284,9 +351,14 @@ def run_encoder(args: argparse.Namespace) -> int:
     except (ValueError, LookupError) as err:
         return _fail(err)
     torch.set_num_threads(args.threads)
-    flags = (("epochs", args.epochs), ("samples_per_epoch", args.samples_per_epoch), ("seed", args.seed),
-             ("num_points", args.num_points), ("worker_streams", args.worker_streams),
-             ("clouds", args.clouds))  # fmt: skip
+    flags = (
+        ("epochs", args.epochs),
+        ("samples_per_epoch", args.samples_per_epoch),
+        ("seed", args.seed),
+        ("num_points", args.num_points),
+        ("worker_streams", args.worker_streams),
+        ("clouds", args.clouds),
+    )
     clouds = "surface" if args.clean else BUDGETS[args.budget].configs["geometry"].clouds
     overrides = {"clouds": clouds, **encoder_overrides(args.budget), **{k: v for k, v in flags if v is not None}}
     config = dataclasses.replace(EncoderConfig(), **overrides)

@@ -27,8 +27,13 @@ def make_settings(num_points: int, kind: str = "surface", goal_pose: str = "goal
     if kind == "surface":
         return PointCloudSettings(num_points=num_points, goal_pose=goal_pose)
     if kind == "original":
-        return PointCloudSettings(num_points=num_points, sampling="vertices", vertex_normals="original",
-                                  normalization="cloud", goal_pose=goal_pose)  # fmt: skip
+        return PointCloudSettings(
+            num_points=num_points,
+            sampling="vertices",
+            vertex_normals="original",
+            normalization="cloud",
+            goal_pose=goal_pose,
+        )
     raise ValueError(f"clouds must be one of {CLOUD_KINDS}, got {kind!r}")
 
 
@@ -99,7 +104,9 @@ def quats_to_mats_torch(quats: th.Tensor) -> th.Tensor:
     """Rotation matrices (B, 3, 3) of quaternions (B, 4) (w, x, y, z; normalised here), on their device."""
     q = quats / quats.norm(dim=-1, keepdim=True)
     w, x, y, z = q.unbind(-1)
-    rows = [th.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-            th.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-            th.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)]  # fmt: skip
+    rows = [
+        th.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+        th.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+        th.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+    ]
     return th.stack(rows, dim=-2)

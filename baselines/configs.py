@@ -152,8 +152,17 @@ class TrainConfig:
 
     def check(self, n_objects: int) -> None:
         """Raise ``ValueError`` naming the first field that does not fit ``n_objects`` training objects."""
-        positive = ("total_env_steps", "rollouts_per_cycle", "num_envs", "batch_per_object", "buffer_per_object",
-                    "buffer_total_cap", "num_points", "normalizer_samples_per_cycle", "critic_outputs")  # fmt: skip
+        positive = (
+            "total_env_steps",
+            "rollouts_per_cycle",
+            "num_envs",
+            "batch_per_object",
+            "buffer_per_object",
+            "buffer_total_cap",
+            "num_points",
+            "normalizer_samples_per_cycle",
+            "critic_outputs",
+        )
         for name in positive:
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
@@ -163,8 +172,9 @@ class TrainConfig:
         if self.num_envs % n_objects:
             raise ValueError(f"num_envs ({self.num_envs}) must be a multiple of the object count ({n_objects})")
         if self.rollouts_per_cycle % self.num_envs:
-            raise ValueError(f"rollouts_per_cycle ({self.rollouts_per_cycle}) must be a multiple of num_envs "
-                             f"({self.num_envs})")  # fmt: skip
+            raise ValueError(
+                f"rollouts_per_cycle ({self.rollouts_per_cycle}) must be a multiple of num_envs ({self.num_envs})"
+            )
         if not self.replay_ratio > 0:
             raise ValueError(f"replay_ratio must be > 0, got {self.replay_ratio}")
         if self.clouds not in CLOUD_KINDS:
@@ -176,9 +186,11 @@ class TrainConfig:
         if self.goal_pose not in GOAL_POSES:
             raise ValueError(f"goal_pose must be one of {GOAL_POSES}, got {self.goal_pose!r}")
         if self.point_features == "cached" and (self.goal_pose != "fixed" or self.encoder_bn_train):
-            raise ValueError("point_features='cached' stores one feature per observation: it needs goal_pose='fixed' "
-                             "(a relabelled goal would change a goal-posed cloud) and encoder_bn_train=False "
-                             "(train-mode batch norm makes the feature depend on the batch)")  # fmt: skip
+            raise ValueError(
+                "point_features='cached' stores one feature per observation: it needs goal_pose='fixed' "
+                "(a relabelled goal would change a goal-posed cloud) and encoder_bn_train=False "
+                "(train-mode batch norm makes the feature depend on the batch)"
+            )
 
     @property
     def observes_clouds(self) -> bool:
@@ -189,8 +201,14 @@ class TrainConfig:
 #: What ``--clean`` changes: the original's quirks off (one-output critic, eval-mode PointNet batch norm, each
 #: episode stored once, surface clouds, no normaliser prior); on the ``paper`` budget it also trains on CoACD
 #: (unless ``--collision`` is given).
-CLEAN_CHANGES: dict[str, Any] = {"critic_outputs": 1, "encoder_bn_train": False, "original_replay": False,
-                                 "clouds": "surface", "normalizer_prior": False}  # fmt: skip
+CLEAN_CHANGES: dict[str, Any] = {
+    "critic_outputs": 1,
+    "encoder_bn_train": False,
+    "original_replay": False,
+    "clouds": "surface",
+    "normalizer_prior": False,
+}
+
 
 @dataclass(frozen=True)
 class Budget:
@@ -219,32 +237,63 @@ class Budget:
 #: The original code's defaults (``arguments_ddpg.py``); the oracle budget is the paper's 3,400M / 85 = 40M.
 #: Its geometry: each object is one ``type="mesh"`` geom of the whole mesh (``manipulate_<object>.xml``), which
 #: MuJoCo collides by its convex hull; its buffer stores each episode ``T + 1`` times.
-_PAPER = TrainConfig(total_env_steps=40_000_000, checkpoint_every=1_000_000, collision="convex_hull",
-                     original_replay=True, clouds="original", normalizer_prior=True, goal_pose="fixed")  # fmt: skip
+_PAPER = TrainConfig(
+    total_env_steps=40_000_000,
+    checkpoint_every=1_000_000,
+    collision="convex_hull",
+    original_replay=True,
+    clouds="original",
+    normalizer_prior=True,
+    goal_pose="fixed",
+)
 
 #: CPU-sized cycle: 2 whole episodes per cycle (200 env steps) and the paper's replay ratio, networks 3 x 256.
 _SHORT = TrainConfig(
-    total_env_steps=200_000, rollouts_per_cycle=2, num_envs=1, hidden=(256, 256, 256), buffer_per_object=200_000,
+    total_env_steps=200_000,
+    rollouts_per_cycle=2,
+    num_envs=1,
+    hidden=(256, 256, 256),
+    buffer_per_object=200_000,
     checkpoint_every=50_000,
-)  # fmt: skip
+)
 _SMOKE = TrainConfig(
-    total_env_steps=2000, rollouts_per_cycle=2, num_envs=1, replay_ratio=2.0, batch_per_object=64, hidden=(64, 64),
-    buffer_per_object=10_000, collision="convex_hull", num_points=32, device="cpu",
-)  # fmt: skip
+    total_env_steps=2000,
+    rollouts_per_cycle=2,
+    num_envs=1,
+    replay_ratio=2.0,
+    batch_per_object=64,
+    hidden=(64, 64),
+    buffer_per_object=10_000,
+    collision="convex_hull",
+    num_points=32,
+    device="cpu",
+)
 
 #: The Lite track's references (``dexbench.eval.protocol.TRACKS["lite"]``): its 10 objects, one episode of each
 #: per cycle, the paper's replay ratio, 3 x 256 networks; 100,000 env steps, its whole budget. The geometry-aware
 #: reference sees 16-point clouds (the original: 128): its frozen PointNet runs on every sampled transition, 2.3M
 #: of them at this replay ratio, and 16 points is what fits in the track's hour on 2 CPU cores.
 _LITE = TrainConfig(
-    total_env_steps=100_000, rollouts_per_cycle=10, num_envs=10, hidden=(256, 256, 256), buffer_per_object=100_000,
-    collision="convex_hull", num_points=64, checkpoint_every=25_000,
-)  # fmt: skip
+    total_env_steps=100_000,
+    rollouts_per_cycle=10,
+    num_envs=10,
+    hidden=(256, 256, 256),
+    buffer_per_object=100_000,
+    collision="convex_hull",
+    num_points=64,
+    checkpoint_every=25_000,
+)
 #: The Lite geometry-aware reference's encoder pre-training (``dexbench train encoder --budget lite``).
 #: Its references were pre-trained with surface clouds, uniform class draws and the scheduler stepped after
 #: each epoch (the settings before the original's order became the default), kept so they reproduce.
-LITE_ENCODER = {"samples_per_epoch": 4000, "epochs": 30, "num_points": 16, "clouds": "surface",
-                "balanced_classes": False, "scheduler_before_epoch": False}  # fmt: skip
+LITE_ENCODER = {
+    "samples_per_epoch": 4000,
+    "epochs": 30,
+    "num_points": 16,
+    "clouds": "surface",
+    "balanced_classes": False,
+    "scheduler_before_epoch": False,
+}
 
 
 def encoder_overrides(budget: str) -> dict[str, Any]:
@@ -266,22 +315,29 @@ LITE2_ENCODER = {"samples_per_epoch": 20_000, "epochs": 30, "num_points": 128, "
 BUDGETS: dict[str, Budget] = {
     "smoke": Budget(
         "smoke",
-        {"oracle": _SMOKE, "multitask": _SMOKE.replace(total_env_steps=3000, rollouts_per_cycle=3, num_envs=3),
-         "geometry": _SMOKE.replace(total_env_steps=3000, rollouts_per_cycle=3, num_envs=3)},
+        {
+            "oracle": _SMOKE,
+            "multitask": _SMOKE.replace(total_env_steps=3000, rollouts_per_cycle=3, num_envs=3),
+            "geometry": _SMOKE.replace(total_env_steps=3000, rollouts_per_cycle=3, num_envs=3),
+        },
         multitask_objects=("cube", "mug", "dice"),
         description="CI: a few thousand steps per variant on small nets, convex-hull collision, 3 objects for "
         "the multi-task variants; proves the pipeline (train, save, load, evaluate), not learning.",
-    ),  # fmt: skip
+    ),
     "short": Budget(
         "short",
-        {"oracle": _SHORT,
-         "multitask": _SHORT.replace(total_env_steps=1_000_000, rollouts_per_cycle=85, num_envs=85,
-                                     buffer_per_object=100_000),
-         "geometry": _SHORT.replace(total_env_steps=1_000_000, rollouts_per_cycle=85, num_envs=85,
-                                    buffer_per_object=100_000)},
+        {
+            "oracle": _SHORT,
+            "multitask": _SHORT.replace(
+                total_env_steps=1_000_000, rollouts_per_cycle=85, num_envs=85, buffer_per_object=100_000
+            ),
+            "geometry": _SHORT.replace(
+                total_env_steps=1_000_000, rollouts_per_cycle=85, num_envs=85, buffer_per_object=100_000
+            ),
+        },
         description="a CPU: the paper's scheme and replay ratio with 2 episodes per oracle cycle (one per "
         "object for multi-task) and 3 x 256 networks; 200k steps per oracle, 1M for multi-task.",
-    ),  # fmt: skip
+    ),
     "lite": Budget(
         "lite",
         {"oracle": _LITE, "multitask": _LITE, "geometry": _LITE.replace(num_points=16)},
@@ -293,7 +349,7 @@ BUDGETS: dict[str, Budget] = {
         description="the Lite track (v1, superseded): its 10 training objects, its goal range and convex-hull "
         "collision, 100k env steps per run (one episode per object per cycle, replay ratio 22.966, 3 x 256 networks, "
         "16-point clouds); about 4 min (multi-task) and 20 min (geometry-aware) of training on one CPU core.",
-    ),  # fmt: skip
+    ),
     "lite2": Budget(
         "lite2",
         {"oracle": _LITE2, "multitask": _LITE2, "geometry": _LITE2.replace(**_LITE2_POINTS)},
@@ -307,15 +363,18 @@ BUDGETS: dict[str, Budget] = {
         "convex-hull collision, 500k env steps per run (one episode per object per cycle, replay ratio 22.966, "
         "3 x 256 networks); geometry-aware: 128-point clouds through the frozen encoder's cached feature "
         "(--clean: also standardised), its encoder pre-trained on the 85 training objects.",
-    ),  # fmt: skip
+    ),
     "paper": Budget(
         "paper",
-        {"oracle": _PAPER, "multitask": _PAPER.replace(total_env_steps=200_000_000),
-         "geometry": _PAPER.replace(total_env_steps=200_000_000)},
+        {
+            "oracle": _PAPER,
+            "multitask": _PAPER.replace(total_env_steps=200_000_000),
+            "geometry": _PAPER.replace(total_env_steps=200_000_000),
+        },
         clean_changes={**CLEAN_CHANGES, "collision": "coacd"},  # --clean: dexbench's own geometry too
         description="the original's settings (425 episodes per cycle on 425 envs, replay ratio 22.966, 3 x 768 "
         "networks, buffers 1M per object capped at 1e7, each episode stored 101 times, convex-hull collision): "
         "40M steps per oracle, 200M for multi-task; one GPU "
         "and 16 cores (see benchmarks/bench_gpu_paper_scale.sh for the projected wall time).",
-    ),  # fmt: skip
+    ),
 }

@@ -69,9 +69,18 @@ class CycleTrainer:
             clipped to ``reward_range / (1 - gamma)``.
     """
 
-    def __init__(self, model: Any, env: Any, objects: Sequence[str], config: TrainConfig, reward_fn: RewardFn,
-                 seed: int = 0, poser: CloudPoser | None = None, horizon: int = MAX_EPISODE_STEPS,
-                 reward_range: tuple[float, float] = (0.0, 1.0)) -> None:  # fmt: skip
+    def __init__(
+        self,
+        model: Any,
+        env: Any,
+        objects: Sequence[str],
+        config: TrainConfig,
+        reward_fn: RewardFn,
+        seed: int = 0,
+        poser: CloudPoser | None = None,
+        horizon: int = MAX_EPISODE_STEPS,
+        reward_range: tuple[float, float] = (0.0, 1.0),
+    ) -> None:
         self.model, self.env, self.config, self.reward_fn, self.poser = model, env, config, reward_fn, poser
         self.reward_range = (float(reward_range[0]), float(reward_range[1]))
         self.objects = list(objects)
@@ -79,8 +88,11 @@ class CycleTrainer:
         self.env_objects = np.array([index[name] for name in env.dexbench_objects])
         self.horizon = int(horizon)
         self.device = model.device
-        dims = {"obs": int(env.observation_space["observation"].shape[0]),
-                "goal": int(env.observation_space["desired_goal"].shape[0]), "action": int(env.action_space.shape[0])}
+        dims = {
+            "obs": int(env.observation_space["observation"].shape[0]),
+            "goal": int(env.observation_space["desired_goal"].shape[0]),
+            "action": int(env.action_space.shape[0]),
+        }
         #: The frozen encoder's feature of each collected observation is stored with it (``point_features``).
         self.cached = poser is not None and config.point_features == "cached"
         if self.cached:
@@ -90,8 +102,9 @@ class CycleTrainer:
 
             model.feature_normalizer = RunningNormalizer((POINT_FEATURE,), clip=config.norm_clip)
         copies = self.horizon + 1 if config.original_replay else 1
-        self.replay = EpisodeReplay(len(self.objects), self.horizon, dims, config.buffer_capacity(len(objects)), seed,
-                                    copies_per_episode=copies)  # fmt: skip
+        self.replay = EpisodeReplay(
+            len(self.objects), self.horizon, dims, config.buffer_capacity(len(objects)), seed, copies_per_episode=copies
+        )
         self.rng = np.random.default_rng(seed + 1)
         self.future_p = future_probability(config.n_sampled_goal)
         self.updates = config.updates_per_cycle(len(self.objects), self.horizon)
@@ -151,8 +164,11 @@ class CycleTrainer:
                 out["emb"][:, t] = feature = self.encode(obs)
                 obs = {**obs, POINT_FEATURE: feature}
             action = self.explore(obs)
-            out["obs"][:, t], out["ag"][:, t], out["g"][:, t] = obs["observation"], obs["achieved_goal"], \
-                obs["desired_goal"]  # fmt: skip
+            out["obs"][:, t], out["ag"][:, t], out["g"][:, t] = (
+                obs["observation"],
+                obs["achieved_goal"],
+                obs["desired_goal"],
+            )
             out["actions"][:, t] = action
             obs, _, dones, infos = self.env.step(action)
             if bool(dones.any()) != (t == horizon - 1) or (t == horizon - 1 and not dones.all()):
@@ -161,8 +177,9 @@ class CycleTrainer:
         out["obs"][:, horizon] = np.stack([o["observation"] for o in last])
         out["ag"][:, horizon] = np.stack([o["achieved_goal"] for o in last])
         if self.cached:
-            out["emb"][:, horizon] = self.encode({k: np.stack([o[k] for o in last]) for k in ("point_cloud",
-                                                                                          "goal_point_cloud")})
+            out["emb"][:, horizon] = self.encode(
+                {k: np.stack([o[k] for o in last]) for k in ("point_cloud", "goal_point_cloud")}
+            )
         self._obs = obs
         return out, np.array([bool(info["is_success"]) for info in infos])
 
@@ -201,10 +218,12 @@ class CycleTrainer:
 
     def update_normalizer(self, episodes: dict[str, np.ndarray]) -> None:
         """Running statistics from HER samples of the new episodes (``ddpg_agent.py:195-217``)."""
-        batch = sample_new_episodes(episodes, self.config.normalizer_samples_per_cycle, self.future_p, self.rng,
-                                    self.reward_fn)  # fmt: skip
-        self.model.normalizer.update({"observation": batch["obs"], "achieved_goal": batch["ag"],
-                                      "desired_goal": batch["g"]})  # fmt: skip
+        batch = sample_new_episodes(
+            episodes, self.config.normalizer_samples_per_cycle, self.future_p, self.rng, self.reward_fn
+        )
+        self.model.normalizer.update(
+            {"observation": batch["obs"], "achieved_goal": batch["ag"], "desired_goal": batch["g"]}
+        )
 
     def batch(self) -> tuple[dict[str, th.Tensor], dict[str, th.Tensor], th.Tensor, th.Tensor, np.ndarray]:
         """A stratified batch on the device: (obs, next_obs) normalised, actions, rewards, object rows."""
@@ -322,8 +341,16 @@ class CycleTrainer:
             from baselines.branch_health import trainer_health
 
             health = trainer_health(self, episodes, objects)
-        return CycleStats(self.cycles, self.env_steps, success, actor_loss, critic_loss, collected - start,
-                          time.perf_counter() - collected, health)  # fmt: skip
+        return CycleStats(
+            self.cycles,
+            self.env_steps,
+            success,
+            actor_loss,
+            critic_loss,
+            collected - start,
+            time.perf_counter() - collected,
+            health,
+        )
 
     def run(self, total_env_steps: int, on_cycle: Callable[[CycleStats], None] | None = None) -> None:
         """Cycles until ``total_env_steps`` (the last cycle completes)."""

@@ -53,8 +53,10 @@ class DeviceEpisodes:
         self.device = th.device(trainer.device)
         worlds = str(venv.backend.device)
         if (worlds == "cpu") != (self.device.type == "cpu"):
-            raise ValueError(f"the networks are on {self.device} and the warp worlds on {worlds}: put both on one "
-                             "device (--device, and DEXBENCH_WARP_DEVICE or warp_options(device=...))")  # fmt: skip
+            raise ValueError(
+                f"the networks are on {self.device} and the warp worlds on {worlds}: put both on one "
+                "device (--device, and DEXBENCH_WARP_DEVICE or warp_options(device=...))"
+            )
         self.generator = th.Generator(device=self.device)
         self.generator.manual_seed(int(seed) + 2)
         hand = venv._sim(venv.sub_env_objects[0])  # every scene has the same hand (the vector env checks it)
@@ -112,4 +114,3 @@ class DeviceEpisodes:
         success = venv.task.success(angle, venv.config)
         episodes = {"obs": observations, "ag": ag, "g": g, "actions": act_buf.cpu().numpy()}
         return episodes, np.asarray(success, dtype=bool)
-

@@ -38,15 +38,22 @@ def future_probability(n_sampled_goal: int) -> float:
 
 
 def her_batch(
-    arrays: dict[str, np.ndarray], rows: tuple[np.ndarray, np.ndarray], t: np.ndarray, future_p: float,
-    rng: np.random.Generator, reward_fn: RewardFn,
-) -> dict[str, np.ndarray]:  # fmt: skip
+    arrays: dict[str, np.ndarray],
+    rows: tuple[np.ndarray, np.ndarray],
+    t: np.ndarray,
+    future_p: float,
+    rng: np.random.Generator,
+    reward_fn: RewardFn,
+) -> dict[str, np.ndarray]:
     """Transitions at episode ``rows`` (index tuple) and steps ``t``, goals relabelled with probability ``future_p``."""
     horizon = arrays["actions"].shape[-2]
     out = {
-        "obs": arrays["obs"][(*rows, t)], "obs_next": arrays["obs"][(*rows, t + 1)],
-        "ag": arrays["ag"][(*rows, t)], "ag_next": arrays["ag"][(*rows, t + 1)],
-        "g": arrays["g"][(*rows, t)], "actions": arrays["actions"][(*rows, t)],
+        "obs": arrays["obs"][(*rows, t)],
+        "obs_next": arrays["obs"][(*rows, t + 1)],
+        "ag": arrays["ag"][(*rows, t)],
+        "ag_next": arrays["ag"][(*rows, t + 1)],
+        "g": arrays["g"][(*rows, t)],
+        "actions": arrays["actions"][(*rows, t)],
     }  # fmt: skip  (fancy indexing copies: relabelling "g" in place leaves the buffer untouched)
     if FEATURE_KEY in arrays:  # a step's feature depends on its observation alone: relabelling leaves it valid
         out["emb"], out["emb_next"] = arrays[FEATURE_KEY][(*rows, t)], arrays[FEATURE_KEY][(*rows, t + 1)]
@@ -60,8 +67,15 @@ def her_batch(
 class EpisodeReplay:
     """Whole episodes of ``n_objects`` objects, ``capacity`` transitions each (see the module doc)."""
 
-    def __init__(self, n_objects: int, horizon: int, dims: dict[str, int], capacity: int, seed: int = 0,
-                 copies_per_episode: int = 1) -> None:  # fmt: skip
+    def __init__(
+        self,
+        n_objects: int,
+        horizon: int,
+        dims: dict[str, int],
+        capacity: int,
+        seed: int = 0,
+        copies_per_episode: int = 1,
+    ) -> None:
         if capacity < horizon:
             raise ValueError(f"buffer capacity ({capacity} transitions per object) is below one episode ({horizon})")
         if copies_per_episode < 1:
@@ -124,8 +138,12 @@ class EpisodeReplay:
     def save(self, path: Path) -> None:
         """Write the episodes, sizes and sampler state (atomically)."""
         buf = io.BytesIO()
-        np.savez(buf, sizes=self.sizes, rng=np.frombuffer(repr(self.rng.bit_generator.state).encode(), np.uint8),
-                 **self.arrays)  # fmt: skip
+        np.savez(
+            buf,
+            sizes=self.sizes,
+            rng=np.frombuffer(repr(self.rng.bit_generator.state).encode(), np.uint8),
+            **self.arrays,
+        )
         atomic_write_bytes(path, buf.getvalue())
 
     def load(self, path: Path) -> None:
@@ -137,8 +155,10 @@ class EpisodeReplay:
                 if key not in data:
                     raise ValueError(f"{path}: no {key!r} array, this run needs one; resume with the same config")
                 if data[key].shape != self.arrays[key].shape:
-                    raise ValueError(f"{path}: {key} has shape {data[key].shape}, this run needs "
-                                     f"{self.arrays[key].shape}; resume with the same config")  # fmt: skip
+                    raise ValueError(
+                        f"{path}: {key} has shape {data[key].shape}, this run needs "
+                        f"{self.arrays[key].shape}; resume with the same config"
+                    )
                 self.arrays[key][...] = data[key]
             sizes = np.asarray(data["sizes"])
             if sizes.shape != self.sizes.shape or sizes.min() < 0 or sizes.max() > self.episodes:

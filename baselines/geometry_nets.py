@@ -112,8 +112,16 @@ class StateCloudFeatures(nn.Module):
 class GeometryActor(nn.Module):
     """``PointnetMLP``: features -> MLP -> tanh."""
 
-    def __init__(self, state_dim: int, action_dim: int, hidden: list[int], in_channels: int, freeze: bool,
-                 bn_train: bool, **points: Any) -> None:  # fmt: skip
+    def __init__(
+        self,
+        state_dim: int,
+        action_dim: int,
+        hidden: list[int],
+        in_channels: int,
+        freeze: bool,
+        bn_train: bool,
+        **points: Any,
+    ) -> None:
         super().__init__()
         self.features = StateCloudFeatures(state_dim, in_channels, freeze, bn_train, **points)
         self.mu = mlp([2 * FEATURE_DIM, *hidden, action_dim])
@@ -129,8 +137,17 @@ class GeometryActor(nn.Module):
 class GeometryCritic(nn.Module):
     """``PointnetMLP_critic``: features + normalised action branch -> MLP -> ``outputs`` values."""
 
-    def __init__(self, state_dim: int, action_dim: int, hidden: list[int], in_channels: int, freeze: bool,
-                 bn_train: bool, outputs: int, **points: Any) -> None:  # fmt: skip
+    def __init__(
+        self,
+        state_dim: int,
+        action_dim: int,
+        hidden: list[int],
+        in_channels: int,
+        freeze: bool,
+        bn_train: bool,
+        outputs: int,
+        **points: Any,
+    ) -> None:
         super().__init__()
         self.features = StateCloudFeatures(state_dim, in_channels, freeze, bn_train, **points)
         self.action_fc = nn.Linear(action_dim, FEATURE_DIM)
@@ -167,11 +184,15 @@ class GeometryPolicy(TD3Policy):
 
     def _common(self) -> dict[str, Any]:
         g = self.geometry
-        return {"hidden": list(self.net_arch), "in_channels": int(g.get("in_channels", 12)),
-                "freeze": bool(g.get("freeze", True)), "bn_train": bool(g.get("bn_train", True)),
-                "point_features": str(g.get("point_features", "encoder")),
-                "feature_norm": bool(g.get("feature_norm", False)),
-                "feature_clip": float(g.get("feature_clip", 5.0))}  # fmt: skip
+        return {
+            "hidden": list(self.net_arch),
+            "in_channels": int(g.get("in_channels", 12)),
+            "freeze": bool(g.get("freeze", True)),
+            "bn_train": bool(g.get("bn_train", True)),
+            "point_features": str(g.get("point_features", "encoder")),
+            "feature_norm": bool(g.get("feature_norm", False)),
+            "feature_clip": float(g.get("feature_clip", 5.0)),
+        }
 
     def make_actor(self, features_extractor: Any = None) -> GeometryActor:  # noqa: D102
         return GeometryActor(*self._dims(), **self._common()).to(self.device)

@@ -45,10 +45,15 @@ class PointNetEncoder(nn.Module):
         super().__init__()
         self.in_channels, self.feature_dim = in_channels, feature_dim
         self.net = nn.Sequential(
-            nn.Conv1d(in_channels, 64, 1), nn.BatchNorm1d(64), nn.ReLU(),
-            nn.Conv1d(64, 128, 1), nn.BatchNorm1d(128), nn.ReLU(),
-            nn.Conv1d(128, feature_dim, 1), nn.BatchNorm1d(feature_dim),
-        )  # fmt: skip
+            nn.Conv1d(in_channels, 64, 1),
+            nn.BatchNorm1d(64),
+            nn.ReLU(),
+            nn.Conv1d(64, 128, 1),
+            nn.BatchNorm1d(128),
+            nn.ReLU(),
+            nn.Conv1d(128, feature_dim, 1),
+            nn.BatchNorm1d(feature_dim),
+        )
 
     def forward(self, current: th.Tensor, goal: th.Tensor) -> th.Tensor:
         """Max-pooled per-point features of the concatenated clouds."""
@@ -59,10 +64,15 @@ class PointNetEncoder(nn.Module):
 def _head(feature_dim: int, outputs: int) -> nn.Sequential:
     """The original's head (``models/pointnet.py:54-82``): fc 512, BN, ReLU, fc 256, dropout 0.3, BN, ReLU, fc."""
     return nn.Sequential(
-        nn.Linear(feature_dim, 512), nn.BatchNorm1d(512), nn.ReLU(),
-        nn.Linear(512, 256), nn.Dropout(p=0.3), nn.BatchNorm1d(256), nn.ReLU(),
+        nn.Linear(feature_dim, 512),
+        nn.BatchNorm1d(512),
+        nn.ReLU(),
+        nn.Linear(512, 256),
+        nn.Dropout(p=0.3),
+        nn.BatchNorm1d(256),
+        nn.ReLU(),
         nn.Linear(256, outputs),
-    )  # fmt: skip
+    )
 
 
 class PretrainHeads(nn.Module):
@@ -135,8 +145,15 @@ class EncoderConfig:
 class CloudSampler:
     """Random (current, goal) cloud pairs of known objects in uniformly random SO(3) orientations."""
 
-    def __init__(self, point_sets: Sequence[Any], num_points: int, jitter: float, rng: np.random.Generator,
-                 normals: bool = True, per_cloud: bool = False) -> None:  # fmt: skip
+    def __init__(
+        self,
+        point_sets: Sequence[Any],
+        num_points: int,
+        jitter: float,
+        rng: np.random.Generator,
+        normals: bool = True,
+        per_cloud: bool = False,
+    ) -> None:
         self.point_sets, self.num_points, self.jitter = point_sets, num_points, jitter
         self.rng, self.normals, self.per_cloud = rng, normals, per_cloud
 
@@ -165,8 +182,11 @@ class CloudSampler:
             return np.concatenate([p, np.einsum("bij,bnj->bni", rot, nrm)], axis=-1) if self.normals else p
 
         rel = np.einsum("bij,bkj->bik", r2, r1)  # R2 R1^T maps the current cloud onto the goal cloud
-        return (th.as_tensor(pose(r1), dtype=th.float32), th.as_tensor(pose(r2), dtype=th.float32),
-                th.as_tensor(rel, dtype=th.float32))  # fmt: skip
+        return (
+            th.as_tensor(pose(r1), dtype=th.float32),
+            th.as_tensor(pose(r2), dtype=th.float32),
+            th.as_tensor(rel, dtype=th.float32),
+        )
 
 
 def object_point_sets(names: Sequence[str], settings: Any, collision: str = "coacd") -> list[Any]:
@@ -177,9 +197,15 @@ def object_point_sets(names: Sequence[str], settings: Any, collision: str = "coa
 
 
 def evaluate_encoder(
-    encoder: PointNetEncoder, heads: PretrainHeads, point_sets: Sequence[Any], config: EncoderConfig, seed: int,
-    with_classes: bool = True, device: th.device = CPU, per_cloud: bool = False,
-) -> dict[str, float]:  # fmt: skip
+    encoder: PointNetEncoder,
+    heads: PretrainHeads,
+    point_sets: Sequence[Any],
+    config: EncoderConfig,
+    seed: int,
+    with_classes: bool = True,
+    device: th.device = CPU,
+    per_cloud: bool = False,
+) -> dict[str, float]:
     """Accuracy (if the point sets are the classes) and mean geodesic rotation error; fresh rotations, no jitter."""
     sampler = CloudSampler(point_sets, config.num_points, 0.0, np.random.default_rng(seed), per_cloud=per_cloud)
     labels = np.repeat(np.arange(len(point_sets)), config.eval_samples_per_object)
@@ -219,9 +245,15 @@ def epoch_streams(config: EncoderConfig, epoch_seed: int) -> list[np.random.Gene
 
 
 def _train_epoch(
-    encoder: PointNetEncoder, heads: PretrainHeads, optim: Any, sampler: CloudSampler, n_classes: int,
-    config: EncoderConfig, rng: np.random.Generator, device: th.device,
-) -> float:  # fmt: skip
+    encoder: PointNetEncoder,
+    heads: PretrainHeads,
+    optim: Any,
+    sampler: CloudSampler,
+    n_classes: int,
+    config: EncoderConfig,
+    rng: np.random.Generator,
+    device: th.device,
+) -> float:
     """One epoch of ``samples_per_epoch`` samples; the mean loss."""
     encoder.train()
     heads.train()
@@ -267,8 +299,9 @@ def pretrain(
     heads = PretrainHeads(len(train_objects)).to(device)
     optim = th.optim.Adam([*encoder.parameters(), *heads.parameters()], lr=config.lr)
     scheduler = th.optim.lr_scheduler.StepLR(optim, step_size=config.lr_step_epochs, gamma=config.lr_gamma)
-    sampler = CloudSampler(point_sets, config.num_points, config.jitter, rng, normals=settings.normals,
-                           per_cloud=settings.per_cloud)  # fmt: skip
+    sampler = CloudSampler(
+        point_sets, config.num_points, config.jitter, rng, normals=settings.normals, per_cloud=settings.per_cloud
+    )
     start = time.perf_counter()
     history = []
     for epoch in range(config.epochs):
@@ -277,40 +310,62 @@ def pretrain(
                 warnings.filterwarnings("ignore", message=r"Detected call of `lr_scheduler.step\(\)`")
                 scheduler.step()
         loss = _train_epoch(encoder, heads, optim, sampler, len(train_objects), config, rng, device)
-        history.append({"epoch": epoch + 1, "loss": loss, "lr": scheduler.get_last_lr()[0],
-                        "seconds": time.perf_counter() - start})  # fmt: skip
+        history.append(
+            {"epoch": epoch + 1, "loss": loss, "lr": scheduler.get_last_lr()[0], "seconds": time.perf_counter() - start}
+        )
         if not config.scheduler_before_epoch:
             scheduler.step()
         log(f"epoch {epoch + 1}/{config.epochs}: loss {loss:.4f} ({history[-1]['seconds']:.0f} s)")
     heldout = object_point_sets(heldout_objects, settings, collision) if heldout_objects else []
     metrics = {
-        "train_objects": evaluate_encoder(encoder, heads, point_sets, config, config.seed + 1, device=device,
-                                          per_cloud=settings.per_cloud),
-        "heldout_objects": evaluate_encoder(encoder, heads, heldout, config, config.seed + 2, with_classes=False,
-                                            device=device, per_cloud=settings.per_cloud) if heldout else {},
+        "train_objects": evaluate_encoder(
+            encoder, heads, point_sets, config, config.seed + 1, device=device, per_cloud=settings.per_cloud
+        ),
+        "heldout_objects": evaluate_encoder(
+            encoder,
+            heads,
+            heldout,
+            config,
+            config.seed + 2,
+            with_classes=False,
+            device=device,
+            per_cloud=settings.per_cloud,
+        )
+        if heldout
+        else {},
         "train_seconds": time.perf_counter() - start,
         "history": history,
-    }  # fmt: skip
+    }
     path = out_dir / "encoder.pt"
     save_checkpoint(path, encoder.cpu(), heads.cpu(), config, list(train_objects), metrics, settings)
     atomic_write_json(out_dir / "metrics.json", metrics)
     return path, metrics
 
 
-def save_checkpoint(path: Path, encoder: PointNetEncoder, heads: PretrainHeads, config: EncoderConfig,
-                    classes: list[str], metrics: dict[str, Any], settings: Any) -> None:  # fmt: skip
+def save_checkpoint(
+    path: Path,
+    encoder: PointNetEncoder,
+    heads: PretrainHeads,
+    config: EncoderConfig,
+    classes: list[str],
+    metrics: dict[str, Any],
+    settings: Any,
+) -> None:
     """Write a checkpoint in the documented format (atomically)."""
     buf = io.BytesIO()
-    th.save({
-        "format": CHECKPOINT_FORMAT,
-        "encoder": encoder.state_dict(),
-        "in_channels": encoder.in_channels,
-        "heads": heads.state_dict(),
-        "config": dataclasses.asdict(config),
-        "classes": classes,
-        "cloud": settings.to_dict(),
-        "metrics": metrics,
-    }, buf)  # fmt: skip
+    th.save(
+        {
+            "format": CHECKPOINT_FORMAT,
+            "encoder": encoder.state_dict(),
+            "in_channels": encoder.in_channels,
+            "heads": heads.state_dict(),
+            "config": dataclasses.asdict(config),
+            "classes": classes,
+            "cloud": settings.to_dict(),
+            "metrics": metrics,
+        },
+        buf,
+    )
     atomic_write_bytes(path, buf.getvalue())
 
 
@@ -319,8 +374,10 @@ def load_encoder(path: str | Path) -> tuple[PointNetEncoder, dict[str, Any]]:
     try:
         ckpt = th.load(path, map_location="cpu", weights_only=True)  # tensors and plain data: no code runs
     except (OSError, RuntimeError, EOFError, ValueError, pickle.UnpicklingError) as err:
-        raise ValueError(f"{path} is not a readable {CHECKPOINT_FORMAT} checkpoint ({type(err).__name__}); make "
-                         "one with `dexbench train encoder`") from None  # fmt: skip
+        raise ValueError(
+            f"{path} is not a readable {CHECKPOINT_FORMAT} checkpoint ({type(err).__name__}); make "
+            "one with `dexbench train encoder`"
+        ) from None
     if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
         raise ValueError(f"{path} is not a {CHECKPOINT_FORMAT} checkpoint (make one with `dexbench train encoder`)")
     encoder = PointNetEncoder(in_channels=int(ckpt.get("in_channels", 12)))

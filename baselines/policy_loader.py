@@ -32,19 +32,24 @@ class DexDDPGPolicy:
         return np.asarray(action, dtype=np.float32).reshape(len(next(iter(observations.values()))), -1)
 
 
-def _check_spaces(path: Path, card: Any, observation_space: spaces.Space, action_space: spaces.Space,
-                  model: Any) -> None:  # fmt: skip
+def _check_spaces(
+    path: Path, card: Any, observation_space: spaces.Space, action_space: spaces.Space, model: Any
+) -> None:
     if not isinstance(observation_space, spaces.Dict):
         raise ValueError(f"{path}: a DexDDPG policy needs the dexbench Dict observation, got {observation_space}")
     has_cloud = all(k in observation_space.spaces for k in ("point_cloud", "goal_point_cloud"))
     if (card.observation == "point_cloud") != has_cloud:
-        raise ValueError(f"{path}: the card says observation {card.observation!r} but the env gives "
-                         f"{sorted(observation_space.spaces)}; evaluate with the card's observation")  # fmt: skip
+        raise ValueError(
+            f"{path}: the card says observation {card.observation!r} but the env gives "
+            f"{sorted(observation_space.spaces)}; evaluate with the card's observation"
+        )
     for key, space in model.observation_space.spaces.items():
         given = observation_space.spaces.get(key)
         if given is None or tuple(given.shape) != tuple(space.shape):
-            raise ValueError(f"{path}: observation {key!r} has shape {None if given is None else given.shape}, "
-                             f"the model was trained on {space.shape}")  # fmt: skip
+            raise ValueError(
+                f"{path}: observation {key!r} has shape {None if given is None else given.shape}, "
+                f"the model was trained on {space.shape}"
+            )
     if tuple(action_space.shape) != tuple(model.action_space.shape):
         raise ValueError(f"{path}: action shape {action_space.shape}, the model acts in {model.action_space.shape}")
 

@@ -42,8 +42,9 @@ class BufferFigures:
     share_last_3_cycles: float
 
 
-def simulate(capacity: int, episodes_per_cycle: int, copies: int, cycles: int, seed: int = 0,
-             horizon: int = HORIZON) -> tuple[float, float, float, float]:  # fmt: skip
+def simulate(
+    capacity: int, episodes_per_cycle: int, copies: int, cycles: int, seed: int = 0, horizon: int = HORIZON
+) -> tuple[float, float, float, float]:
     """(distinct episodes, effective episodes, share from the current cycle, from the last 3) of one buffer.
 
     Averaged over ``cycles`` cycles, each measured right after that cycle's store, once the buffer is full and
@@ -51,10 +52,12 @@ def simulate(capacity: int, episodes_per_cycle: int, copies: int, cycles: int, s
     """
     warmup = -(-(capacity // horizon) // (episodes_per_cycle * copies)) + 10
     replay = EpisodeReplay(1, horizon, {"obs": 1, "goal": 1, "action": 1}, capacity, seed, copies_per_episode=copies)
-    zeros = {"obs": np.zeros((episodes_per_cycle, horizon + 1, 1), np.float32),
-             "ag": np.zeros((episodes_per_cycle, horizon + 1, 1), np.float32),
-             "g": np.zeros((episodes_per_cycle, horizon, 1), np.float32),
-             "actions": np.zeros((episodes_per_cycle, horizon, 1), np.float32)}  # fmt: skip
+    zeros = {
+        "obs": np.zeros((episodes_per_cycle, horizon + 1, 1), np.float32),
+        "ag": np.zeros((episodes_per_cycle, horizon + 1, 1), np.float32),
+        "g": np.zeros((episodes_per_cycle, horizon, 1), np.float32),
+        "actions": np.zeros((episodes_per_cycle, horizon, 1), np.float32),
+    }
     objects = np.zeros(episodes_per_cycle, np.int64)
     distinct, effective, current, last3 = [], [], [], []
     for cycle in range(warmup + cycles):
@@ -81,16 +84,26 @@ def paper_figures(cycles: int = 50, seed: int = 0) -> list[BufferFigures]:
     paper, lite = BUDGETS["paper"].configs, BUDGETS["lite"].configs["multitask"]
     lite_objects = lite.num_envs  # one env per Lite training object
     settings = (
-        ("multitask", paper["multitask"].buffer_capacity(MULTITASK_OBJECTS),
-         paper["multitask"].rollouts_per_cycle // MULTITASK_OBJECTS),
+        (
+            "multitask",
+            paper["multitask"].buffer_capacity(MULTITASK_OBJECTS),
+            paper["multitask"].rollouts_per_cycle // MULTITASK_OBJECTS,
+        ),
         ("oracle", paper["oracle"].buffer_capacity(1), paper["oracle"].rollouts_per_cycle),
         ("lite multitask", lite.buffer_capacity(lite_objects), lite.rollouts_per_cycle // lite_objects),
-    )  # fmt: skip
+    )
     rows = []
     for setting, capacity, per_cycle in settings:
         for storage, copies in (("original", HORIZON + 1), ("once", 1)):
-            rows.append(BufferFigures(setting, storage, capacity // HORIZON, per_cycle,
-                                      *simulate(capacity, per_cycle, copies, cycles, seed)))  # fmt: skip
+            rows.append(
+                BufferFigures(
+                    setting,
+                    storage,
+                    capacity // HORIZON,
+                    per_cycle,
+                    *simulate(capacity, per_cycle, copies, cycles, seed),
+                )
+            )
     return rows
 
 
@@ -107,13 +120,17 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         print(json.dumps([asdict(r) for r in rows], indent=1))
         return 0
-    print("| setting | storage | slots | episodes per cycle | distinct episodes | effective episodes | "
-          "from current cycle | from last 3 |")  # fmt: skip
+    print(
+        "| setting | storage | slots | episodes per cycle | distinct episodes | effective episodes | "
+        "from current cycle | from last 3 |"
+    )
     print("|---|---|---|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r.setting} | {r.storage} | {r.slots} | {r.episodes_per_cycle} | {r.distinct_episodes:.1f} | "
-              f"{r.effective_episodes:.1f} | "
-              f"{100 * r.share_current_cycle:.1f}% | {100 * r.share_last_3_cycles:.1f}% |")  # fmt: skip
+        print(
+            f"| {r.setting} | {r.storage} | {r.slots} | {r.episodes_per_cycle} | {r.distinct_episodes:.1f} | "
+            f"{r.effective_episodes:.1f} | "
+            f"{100 * r.share_current_cycle:.1f}% | {100 * r.share_last_3_cycles:.1f}% |"
+        )
     return 0
 
 

@@ -35,13 +35,33 @@ class RunFolderError(ValueError):
     """An unreadable run folder, or one that does not fit the run asked for (one line naming the file)."""
 
 
-def run_meta(*, task: str, variant: str, objects: list[str], seed: int, budget: str | None, config: dict[str, Any],
-             encoder: str | None, finetune: bool, env_kwargs: dict[str, Any],
-             backend: str = "cpu") -> dict[str, Any]:  # fmt: skip
+def run_meta(
+    *,
+    task: str,
+    variant: str,
+    objects: list[str],
+    seed: int,
+    budget: str | None,
+    config: dict[str, Any],
+    encoder: str | None,
+    finetune: bool,
+    env_kwargs: dict[str, Any],
+    backend: str = "cpu",
+) -> dict[str, Any]:
     """The content of ``run.json`` for a new run (``backend`` recorded when it is not ``cpu``)."""
-    return {"format": RUN_FORMAT, "task": task, "variant": variant, "objects": list(objects), "seed": int(seed),
-            "budget": budget, "config": config, "encoder": encoder, "finetune": bool(finetune),
-            "env_kwargs": env_kwargs, **({"backend": backend} if backend != "cpu" else {})}  # fmt: skip
+    return {
+        "format": RUN_FORMAT,
+        "task": task,
+        "variant": variant,
+        "objects": list(objects),
+        "seed": int(seed),
+        "budget": budget,
+        "config": config,
+        "encoder": encoder,
+        "finetune": bool(finetune),
+        "env_kwargs": env_kwargs,
+        **({"backend": backend} if backend != "cpu" else {}),
+    }
 
 
 def write_run(run_dir: Path, meta: dict[str, Any]) -> Path:
@@ -59,17 +79,20 @@ def read_run(run_dir: Path, note: Callable[[str], None] = print) -> dict[str, An
     except OSError as err:
         raise RunFolderError(f"{path}: cannot read the run folder's metadata ({err.strerror or err})") from None
     except ValueError as err:
-        raise RunFolderError(f"{path}: not valid JSON ({str(err).splitlines()[0]}); train into a new --run-dir") \
-            from None  # fmt: skip
+        raise RunFolderError(
+            f"{path}: not valid JSON ({str(err).splitlines()[0]}); train into a new --run-dir"
+        ) from None
     if not isinstance(data, dict):
         raise RunFolderError(f"{path}: must hold a JSON object; train into a new --run-dir")
     if "format" not in data:
         data = _unversioned(path, data)
         note(f"{path} has no format key: read as {RUN_FORMAT} (task rotate)")
     elif data["format"] != RUN_FORMAT:
-        raise RunFolderError(f"{path}: run-folder format {data['format']!r} is not {RUN_FORMAT!r}, the one this "
-                             "version reads; resume it with the dexbench version that wrote it, or train into a new "
-                             "--run-dir")  # fmt: skip
+        raise RunFolderError(
+            f"{path}: run-folder format {data['format']!r} is not {RUN_FORMAT!r}, the one this "
+            "version reads; resume it with the dexbench version that wrote it, or train into a new "
+            "--run-dir"
+        )
     missing = [k for k in KEYS if k not in data]
     if missing:
         raise RunFolderError(f"{path}: missing key(s) {missing}; train into a new --run-dir")
@@ -80,8 +103,9 @@ def _unversioned(path: Path, data: dict[str, Any]) -> dict[str, Any]:
     """A run.json written before the format key: the rotate task's, its config as version 1 writes it."""
     config = dict(data.get("config") or {})
     if config.pop("geometry_network", "paper") != "paper":  # the one network the baselines keep
-        raise RunFolderError(f"{path}: trained with a geometry network this version no longer builds; "
-                             "train into a new --run-dir")  # fmt: skip
+        raise RunFolderError(
+            f"{path}: trained with a geometry network this version no longer builds; train into a new --run-dir"
+        )
     return {"format": RUN_FORMAT, "task": "rotate", **data, "config": config}
 
 
@@ -90,11 +114,15 @@ def check_resumable(run_dir: Path, stored: dict[str, Any], asked: dict[str, Any]
     path = Path(run_dir) / RUN_FILE
     for key in MUST_MATCH:
         if stored[key] != asked[key]:
-            raise RunFolderError(f"{path}: the run has {key} {stored[key]!r}, this command asks {asked[key]!r}; "
-                                 "resume with the run's settings or train into a new --run-dir")  # fmt: skip
+            raise RunFolderError(
+                f"{path}: the run has {key} {stored[key]!r}, this command asks {asked[key]!r}; "
+                "resume with the run's settings or train into a new --run-dir"
+            )
     old, new = stored["config"], asked["config"]
     for name in sorted(set(old) | set(new)):
         if name not in RESUME_MAY_CHANGE and old.get(name) != new.get(name):
-            raise RunFolderError(f"{path}: the run has {name}={old.get(name)!r}, this command asks "
-                                 f"{new.get(name)!r}; resume with the run's settings or train into a new "
-                                 "--run-dir")  # fmt: skip
+            raise RunFolderError(
+                f"{path}: the run has {name}={old.get(name)!r}, this command asks "
+                f"{new.get(name)!r}; resume with the run's settings or train into a new "
+                "--run-dir"
+            )

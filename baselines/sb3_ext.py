@@ -31,8 +31,9 @@ class RunningNormalizer:
     ``+-clip``). Without it the statistics are the samples' own and values pass raw until the first update.
     """
 
-    def __init__(self, keys: Iterable[str], clip: float = 5.0, eps: float = 0.01, obs_clip: float = 200.0,
-                 prior: bool = False) -> None:  # fmt: skip
+    def __init__(
+        self, keys: Iterable[str], clip: float = 5.0, eps: float = 0.01, obs_clip: float = 200.0, prior: bool = False
+    ) -> None:
         self.keys = tuple(keys)
         self.clip, self.eps, self.obs_clip = float(clip), float(eps), float(obs_clip)
         self.prior = bool(prior)
@@ -68,8 +69,10 @@ class RunningNormalizer:
             mean, std = self.stats(key)
             for stale in [k for k in cache if k[3] != self.count]:
                 del cache[stale]
-            cache[tag] = (th.as_tensor(mean, dtype=x.dtype, device=x.device).reshape(x.shape[1:]),
-                          th.as_tensor(std, dtype=x.dtype, device=x.device).reshape(x.shape[1:]))  # fmt: skip
+            cache[tag] = (
+                th.as_tensor(mean, dtype=x.dtype, device=x.device).reshape(x.shape[1:]),
+                th.as_tensor(std, dtype=x.dtype, device=x.device).reshape(x.shape[1:]),
+            )
         return cache[tag]
 
     def __getstate__(self) -> dict[str, Any]:
@@ -115,8 +118,9 @@ class DexDDPG(DDPG):
         **kwargs: passed to SB3's ``DDPG`` (``tau``: the polyak step of :meth:`update_targets`).
     """
 
-    def __init__(self, *args: Any, norm_clip: float = 5.0, obs_clip: float = 200.0, norm_prior: bool = False,
-                 **kwargs: Any) -> None:  # fmt: skip
+    def __init__(
+        self, *args: Any, norm_clip: float = 5.0, obs_clip: float = 200.0, norm_prior: bool = False, **kwargs: Any
+    ) -> None:
         self.normalizer = RunningNormalizer(NORMALIZED_KEYS, clip=norm_clip, obs_clip=obs_clip, prior=norm_prior)
         #: The point feature's running statistics (``TrainConfig.feature_norm``; the networks hold their mean and
         #: std as buffers, this keeps the sums a resumed run continues from).
@@ -145,5 +149,6 @@ class DexDDPG(DDPG):
         polyak_update(self.actor_batch_norm_stats, self.actor_batch_norm_stats_target, 1.0)
 
 
-_NOT_A_TRAINER = ("DexDDPG holds the networks and the normaliser; train with baselines.cycle.CycleTrainer "
-                  "(`dexbench train`)")  # fmt: skip
+_NOT_A_TRAINER = (
+    "DexDDPG holds the networks and the normaliser; train with baselines.cycle.CycleTrainer (`dexbench train`)"
+)

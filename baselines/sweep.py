@@ -30,8 +30,9 @@ def _result(key: str, handle: Any) -> Path:
     except Exception as err:  # submitit's FailedJobError, or the job's own error on the debug executor
         where = getattr(getattr(handle, "paths", None), "stderr", None)
         first = next((line for line in str(err).splitlines() if line.strip()), type(err).__name__)
-        raise SweepJobError(f"job {key} failed ({first[:200]}); its log: {where}; run the sweep again to resume "
-                            "the others") from None  # fmt: skip
+        raise SweepJobError(
+            f"job {key} failed ({first[:200]}); its log: {where}; run the sweep again to resume the others"
+        ) from None
 
 
 # ------------------------------------------------------------------------------------------------ jobs
@@ -65,9 +66,21 @@ def _train(spec: SweepSpec, job: Job, out: Path, run_dir: Path, log: Callable[[s
     encoder = job.method.encoder
     if encoder == "pretrain":
         encoder = str(pretrain_encoder(spec, job, out, log))
-    return train(job.method.variant, run_dir, objects=job.objects, config=spec.config(job), seed=job.seed,
-                 encoder=encoder, resume=True, budget=spec.budget, env_kwargs=BUDGETS[spec.budget].env_kwargs,
-                 task=spec.task, progress=False, threads=threads, log=log)  # fmt: skip
+    return train(
+        job.method.variant,
+        run_dir,
+        objects=job.objects,
+        config=spec.config(job),
+        seed=job.seed,
+        encoder=encoder,
+        resume=True,
+        budget=spec.budget,
+        env_kwargs=BUDGETS[spec.budget].env_kwargs,
+        task=spec.task,
+        progress=False,
+        threads=threads,
+        log=log,
+    )
 
 
 def encoder_dir(out: Path, job: Job) -> Path:
@@ -81,8 +94,9 @@ def encoder_config(spec: SweepSpec, job: Job) -> Any:
     from baselines.pointnet import EncoderConfig
 
     config = spec.config(job)
-    return EncoderConfig(**{**encoder_overrides(spec.budget), "seed": job.seed, "num_points": config.num_points,
-                            "clouds": config.clouds})  # fmt: skip
+    return EncoderConfig(
+        **{**encoder_overrides(spec.budget), "seed": job.seed, "num_points": config.num_points, "clouds": config.clouds}
+    )
 
 
 def pretrain_encoder(spec: SweepSpec, job: Job, out: Path, log: Callable[[str], None] = print) -> Path:
@@ -100,8 +114,15 @@ def pretrain_encoder(spec: SweepSpec, job: Job, out: Path, log: Callable[[str], 
     split = BUDGETS[spec.budget].encoder_objects
     objects = job.objects if split is None else objects_of(split)
     heldout = objects_of("test") if split == "train" else ()  # reported, never trained on
-    path, _ = pretrain(objects, heldout, tmp, encoder_config(spec, job), collision=train_config.collision, log=log,
-                       device=resolve_device(train_config.device))  # fmt: skip
+    path, _ = pretrain(
+        objects,
+        heldout,
+        tmp,
+        encoder_config(spec, job),
+        collision=train_config.collision,
+        log=log,
+        device=resolve_device(train_config.device),
+    )
     os.replace(tmp, folder)  # a killed pre-training leaves only the .partial folder, redone from scratch
     return folder / path.name
 
@@ -152,8 +173,12 @@ def _exit_with(driver_pid: int, key: str) -> None:
     def watch() -> None:
         while _alive(driver_pid):
             time.sleep(DRIVER_WATCH_S)
-        print(f"dexbench sweep: the driver (pid {driver_pid}) is gone; job {key} stops (run the sweep again to "
-              "resume it)", file=sys.stderr, flush=True)  # fmt: skip
+        print(
+            f"dexbench sweep: the driver (pid {driver_pid}) is gone; job {key} stops (run the sweep again to "
+            "resume it)",
+            file=sys.stderr,
+            flush=True,
+        )
         os._exit(3)
 
     threading.Thread(target=watch, name="dexbench-driver-watch", daemon=True).start()
@@ -172,9 +197,13 @@ def make_executor(kind: str, spec: SweepSpec, out: Path) -> Any:
         executor.update_parameters(timeout_min=timeout)
         return executor
     executor = submitit.AutoExecutor(folder=folder, cluster="slurm")
-    executor.update_parameters(timeout_min=timeout, cpus_per_task=int(spec.resources.get("cpus_per_job", 1)),
-                               mem_gb=int(spec.resources.get("mem_gb", 8)), name=f"dexbench-{spec.name}",
-                               **{f"slurm_{k}": v for k, v in spec.slurm.items()})  # fmt: skip
+    executor.update_parameters(
+        timeout_min=timeout,
+        cpus_per_task=int(spec.resources.get("cpus_per_job", 1)),
+        mem_gb=int(spec.resources.get("mem_gb", 8)),
+        name=f"dexbench-{spec.name}",
+        **{f"slurm_{k}": v for k, v in spec.slurm.items()},
+    )
     return executor
 
 
@@ -189,9 +218,18 @@ def check_finished_run(spec: SweepSpec, job: Job, run_dir: Path, checkpoint: Pat
     from baselines.run_folder import RESUME_MAY_CHANGE, RunFolderError, read_run
     from dexbench.eval.card import PolicyCardError, card_beside
 
-    asked = json.loads(json.dumps({"task": spec.task, "variant": job.method.variant, "objects": list(job.objects),
-                                   "seed": job.seed, "env_kwargs": dict(BUDGETS[spec.budget].env_kwargs or {}),
-                                   "config": spec.config(job).to_dict()}))  # fmt: skip
+    asked = json.loads(
+        json.dumps(
+            {
+                "task": spec.task,
+                "variant": job.method.variant,
+                "objects": list(job.objects),
+                "seed": job.seed,
+                "env_kwargs": dict(BUDGETS[spec.budget].env_kwargs or {}),
+                "config": spec.config(job).to_dict(),
+            }
+        )
+    )
     try:
         if (run_dir / "run.json").is_file():
             where, stored = run_dir, read_run(run_dir)
@@ -199,25 +237,38 @@ def check_finished_run(spec: SweepSpec, job: Job, run_dir: Path, checkpoint: Pat
             where, card = checkpoint, card_beside(checkpoint / "model.zip")
             if card is None:
                 return  # a bare model: nothing recorded to compare
-            stored = {"task": card.task, "variant": card.training.get("variant"),
-                      "objects": card.training.get("objects"), "seed": card.training.get("seed"),
-                      "config": card.hyperparameters.get("config", {})}  # fmt: skip
+            stored = {
+                "task": card.task,
+                "variant": card.training.get("variant"),
+                "objects": card.training.get("objects"),
+                "seed": card.training.get("seed"),
+                "config": card.hyperparameters.get("config", {}),
+            }
     except (RunFolderError, PolicyCardError) as err:
         raise SweepSpecError(str(err)) from None
-    fields = [(key, stored[key], asked[key]) for key in ("task", "variant", "objects", "seed", "env_kwargs")
-              if key in stored]  # fmt: skip
+    fields = [
+        (key, stored[key], asked[key]) for key in ("task", "variant", "objects", "seed", "env_kwargs") if key in stored
+    ]
     old, new = stored.get("config") or {}, asked["config"]
-    fields += [(name, old.get(name), new.get(name)) for name in sorted(set(old) | set(new))
-               if name not in RESUME_MAY_CHANGE]  # fmt: skip
+    fields += [
+        (name, old.get(name), new.get(name)) for name in sorted(set(old) | set(new)) if name not in RESUME_MAY_CHANGE
+    ]
     for name, have, want in fields:
         if have != want:
-            raise SweepSpecError(f"{where}: a finished run of {job.key} with {name} {have!r:.120}, but the spec "
-                                 f"now asks {want!r:.120}; give the sweep another --out, or move the run away to "
-                                 "train it anew")  # fmt: skip
+            raise SweepSpecError(
+                f"{where}: a finished run of {job.key} with {name} {have!r:.120}, but the spec "
+                f"now asks {want!r:.120}; give the sweep another --out, or move the run away to "
+                "train it anew"
+            )
 
 
-def run_jobs(spec: SweepSpec, out: Path, executor: str = "local", max_parallel: int | None = None,
-             log: Callable[[str], None] = print) -> dict[str, Path]:  # fmt: skip
+def run_jobs(
+    spec: SweepSpec,
+    out: Path,
+    executor: str = "local",
+    max_parallel: int | None = None,
+    log: Callable[[str], None] = print,
+) -> dict[str, Path]:
     """Run every unfinished job (at most ``max_parallel`` at once on the local executor); checkpoints by job key."""
     jobs = spec.jobs()
     folders = {j.key: spec.checkpoints(out) / j.key for j in jobs}
@@ -276,9 +327,21 @@ def assemble(spec: SweepSpec, out: Path, models: dict[str, Path], jobs: int | No
         for split in spec.eval_splits:
             target = out / "results" / f"{method_key(method)}--{split}.json"
             if not target.is_file():
-                argv = ["eval", *[a for p in policies for a in ("--policy", p)], "--track", spec.track,
-                        "--task", spec.task, "--split", split, "--out", str(target), "--quiet",
-                        "--jobs", str(jobs or spec.eval_jobs)]  # fmt: skip
+                argv = [
+                    "eval",
+                    *[a for p in policies for a in ("--policy", p)],
+                    "--track",
+                    spec.track,
+                    "--task",
+                    spec.task,
+                    "--split",
+                    split,
+                    "--out",
+                    str(target),
+                    "--quiet",
+                    "--jobs",
+                    str(jobs or spec.eval_jobs),
+                ]
                 if method.name:
                     argv += ["--method-name", method.name]
                 if spec.eval_episodes is not None:  # not the track's: an unranked result
@@ -292,8 +355,14 @@ def assemble(spec: SweepSpec, out: Path, models: dict[str, Path], jobs: int | No
     return results
 
 
-def run_sweep(spec: SweepSpec, out: Path, executor: str = "local", max_parallel: int | None = None,
-              eval_jobs: int | None = None, log: Callable[[str], None] = print) -> list[Path]:  # fmt: skip
+def run_sweep(
+    spec: SweepSpec,
+    out: Path,
+    executor: str = "local",
+    max_parallel: int | None = None,
+    eval_jobs: int | None = None,
+    log: Callable[[str], None] = print,
+) -> list[Path]:
     """Train the grid, then assemble the result files; returns their paths."""
     out = Path(out)
     (out / "runs").mkdir(parents=True, exist_ok=True)
@@ -308,10 +377,18 @@ def run_sweep(spec: SweepSpec, out: Path, executor: str = "local", max_parallel:
 
 def spec_record(spec: SweepSpec) -> dict[str, Any]:
     """The spec as JSON (written into the sweep folder beside its runs)."""
-    return {"format": SPEC_FORMAT, "name": spec.name, "budget": spec.budget, "task": spec.task,
-            "seeds": list(spec.seeds), "eval_splits": list(spec.eval_splits), "track": spec.track,
-            "jobs": [{"key": j.key, "variant": j.method.variant, "objects": list(j.objects), "seed": j.seed}
-                     for j in spec.jobs()]}  # fmt: skip
+    return {
+        "format": SPEC_FORMAT,
+        "name": spec.name,
+        "budget": spec.budget,
+        "task": spec.task,
+        "seeds": list(spec.seeds),
+        "eval_splits": list(spec.eval_splits),
+        "track": spec.track,
+        "jobs": [
+            {"key": j.key, "variant": j.method.variant, "objects": list(j.objects), "seed": j.seed} for j in spec.jobs()
+        ],
+    }
 
 
 # ----------------------------------------------------------------------------------------------- dry run
@@ -355,12 +432,23 @@ def estimate(spec: SweepSpec, rates: dict[str, Any] | None = None) -> dict[str, 
             unknown.append(key)
         else:
             total += seconds
-        rows.append({"job": job.key, "group": method_key(job.method), "env_steps": config.total_env_steps, "rate": key,
-                     "core_hours": None if seconds is None else seconds / 3600})  # fmt: skip
+        rows.append(
+            {
+                "job": job.key,
+                "group": method_key(job.method),
+                "env_steps": config.total_env_steps,
+                "rate": key,
+                "core_hours": None if seconds is None else seconds / 3600,
+            }
+        )
     cpus = int(spec.resources.get("cpus_per_job", 1))
-    return {"jobs": rows, "core_hours": total / 3600, "unknown_rates": sorted(set(unknown)),
-            "wall_hours_per_job_max": max((r["core_hours"] or 0) / cpus for r in rows) if rows else 0.0,
-            "machine": rates.get("machine", "")}  # fmt: skip
+    return {
+        "jobs": rows,
+        "core_hours": total / 3600,
+        "unknown_rates": sorted(set(unknown)),
+        "wall_hours_per_job_max": max((r["core_hours"] or 0) / cpus for r in rows) if rows else 0.0,
+        "machine": rates.get("machine", ""),
+    }
 
 
 def format_estimate(spec: SweepSpec, est: dict[str, Any]) -> str:
@@ -373,11 +461,15 @@ def format_estimate(spec: SweepSpec, est: dict[str, Any]) -> str:
         hours = [r["core_hours"] for r in rows]
         text = "rate unknown" if None in hours else f"{sum(hours):.2f} core-hours"
         lines.append(f"  {label}: {len(rows)} runs x {rows[0]['env_steps']:,} env steps, {text}")
-    lines.append(f"total: {est['core_hours']:.1f} core-hours at the measured CPU rates of {est['machine']}"
-                 + (f"; no measured rate for {est['unknown_rates']}" if est["unknown_rates"] else ""))  # fmt: skip
+    lines.append(
+        f"total: {est['core_hours']:.1f} core-hours at the measured CPU rates of {est['machine']}"
+        + (f"; no measured rate for {est['unknown_rates']}" if est["unknown_rates"] else "")
+    )
     cpus = int(spec.resources.get("cpus_per_job", 1))
-    lines.append(f"longest job: {est['wall_hours_per_job_max']:.2f} h on {cpus} cores at that rate (CPU only; a GPU "
-                 "runs the paper's networks much faster: benchmarks/bench_gpu_paper_scale.sh); evaluation not included")
+    lines.append(
+        f"longest job: {est['wall_hours_per_job_max']:.2f} h on {cpus} cores at that rate (CPU only; a GPU "
+        "runs the paper's networks much faster: benchmarks/bench_gpu_paper_scale.sh); evaluation not included"
+    )
     return "\n".join(lines)
 
 
@@ -386,6 +478,19 @@ def parallel_default(spec: SweepSpec) -> int:
     return max(1, (os.cpu_count() or 1) // int(spec.resources.get("cpus_per_job", 1)))
 
 
-__all__ = ["EXECUTORS", "Job", "Method", "SweepJob", "SweepJobError", "SweepSpec", "SweepSpecError", "assemble",
-           "estimate",
-           "format_estimate", "load_spec", "run_job", "run_jobs", "run_sweep"]  # fmt: skip
+__all__ = [
+    "EXECUTORS",
+    "Job",
+    "Method",
+    "SweepJob",
+    "SweepJobError",
+    "SweepSpec",
+    "SweepSpecError",
+    "assemble",
+    "estimate",
+    "format_estimate",
+    "load_spec",
+    "run_job",
+    "run_jobs",
+    "run_sweep",
+]

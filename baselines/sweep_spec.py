@@ -53,8 +53,22 @@ from typing import Any
 SPEC_FORMAT = "dexbench-sweep/1"
 EXECUTORS = ("local", "slurm", "debug")
 EVAL_ONLY = ("random", "zero")
-SPEC_KEYS = {"format", "name", "budget", "task", "seeds", "eval_splits", "methods", "resources", "slurm",
-             "total_env_steps", "eval_jobs", "eval_episodes", "checkpoints_dir", "checkpoint_every"}  # fmt: skip
+SPEC_KEYS = {
+    "format",
+    "name",
+    "budget",
+    "task",
+    "seeds",
+    "eval_splits",
+    "methods",
+    "resources",
+    "slurm",
+    "total_env_steps",
+    "eval_jobs",
+    "eval_episodes",
+    "checkpoints_dir",
+    "checkpoint_every",
+}
 METHOD_KEYS = {"variant", "objects", "object_subsets", "encoder", "name", "per_object", "clean", "point_features"}
 RESOURCE_KEYS = {"cpus_per_job", "timeout_min", "mem_gb"}
 
@@ -201,7 +215,7 @@ def _method(path: Path, index: int, raw: Any, budget: str) -> list[Method]:
         if encoder is not None:
             raise _fail(path, f"{key}.encoder", "the constant-feature control has no PointNet: drop encoder")
     elif variant == "geometry" and encoder != "pretrain" and not (isinstance(encoder, str) and Path(encoder).is_file()):
-        raise _fail(path, f"{key}.encoder", "the geometry variant needs encoder = \"pretrain\" or an encoder.pt path")
+        raise _fail(path, f"{key}.encoder", 'the geometry variant needs encoder = "pretrain" or an encoder.pt path')
     if variant != "geometry" and encoder is not None:
         raise _fail(path, f"{key}.encoder", f"only the geometry variant takes an encoder, not {variant}")
     name = raw.get("name")
@@ -218,8 +232,18 @@ def _method(path: Path, index: int, raw: Any, budget: str) -> list[Method]:
     for value in subsets:
         value = list(value) if isinstance(value, tuple) else value
         label, names = _objects(path, f"{key}.objects", value)
-        out.append(Method(variant, names, label, name, encoder, bool(raw.get("per_object", variant == "oracle")),
-                          bool(raw.get("clean", False)), points))  # fmt: skip
+        out.append(
+            Method(
+                variant,
+                names,
+                label,
+                name,
+                encoder,
+                bool(raw.get("per_object", variant == "oracle")),
+                bool(raw.get("clean", False)),
+                points,
+            )
+        )
     return out
 
 
@@ -257,8 +281,12 @@ def _top(path: Path, raw: dict[str, Any]) -> tuple[str, str, str, tuple[int, ...
     if task not in TASKS or (BUDGETS[budget].track is not None and task != "rotate"):
         raise _fail(path, "task", f"{task!r}: one of {list(TASKS)} (rotate on a track's budget)")
     seeds = raw.get("seeds")
-    if not (isinstance(seeds, list) and seeds and all(type(s) is int and 0 <= s < 2**32 for s in seeds)
-            and len(set(seeds)) == len(seeds)):  # fmt: skip
+    if not (
+        isinstance(seeds, list)
+        and seeds
+        and all(type(s) is int and 0 <= s < 2**32 for s in seeds)
+        and len(set(seeds)) == len(seeds)
+    ):
         raise _fail(path, "seeds", "a non-empty list of distinct integers in [0, 2**32)")
     return name, budget, task, tuple(seeds)
 
@@ -271,16 +299,28 @@ def _positive(path: Path, key: str, value: Any) -> None:
 #: The ``[slurm]`` keys a spec may set: submitit's Slurm parameters (``slurm_<key>``) and their TOML types. Shell
 #: lines (``setup``) and raw ``#SBATCH`` lines (``additional_parameters``) are not among them: a spec is data.
 SLURM_KEYS: dict[str, type | tuple[type, ...]] = {
-    "partition": str, "qos": str, "account": str, "constraint": str, "exclude": str, "nodelist": str,
-    "comment": str, "job_name": str, "gpus_per_node": int, "gpus_per_task": int, "mem_per_cpu": str,
-    "array_parallelism": int, "signal_delay_s": int, "use_srun": bool, "max_num_timeout": int,
-}  # fmt: skip
+    "partition": str,
+    "qos": str,
+    "account": str,
+    "constraint": str,
+    "exclude": str,
+    "nodelist": str,
+    "comment": str,
+    "job_name": str,
+    "gpus_per_node": int,
+    "gpus_per_task": int,
+    "mem_per_cpu": str,
+    "array_parallelism": int,
+    "signal_delay_s": int,
+    "use_srun": bool,
+    "max_num_timeout": int,
+}
 
 
 def _slurm(path: Path, raw: Any) -> dict[str, Any]:
     """The ``[slurm]`` table: known keys only, each of its type; strings of one printable line."""
     if not isinstance(raw, dict):
-        raise _fail(path, "slurm", "a table of submitit Slurm parameters (e.g. partition = \"cpu\")")
+        raise _fail(path, "slurm", 'a table of submitit Slurm parameters (e.g. partition = "cpu")')
     for key, value in raw.items():
         kind = SLURM_KEYS.get(key)
         if kind is None:
@@ -325,8 +365,21 @@ def _spec(path: Path, raw: dict[str, Any]) -> SweepSpec:
     if checkpoints is not None and (not relative or ".." in Path(checkpoints).parts or not checkpoints.isprintable()):
         raise _fail(path, "checkpoints_dir", "a folder inside the working directory (relative, no '..')")
     slurm = _slurm(path, raw.get("slurm", {}))
-    spec = SweepSpec(name, budget, task, seeds, tuple(methods), tuple(splits), resources, slurm, steps,
-                     eval_jobs, checkpoints, every, episodes)  # fmt: skip
+    spec = SweepSpec(
+        name,
+        budget,
+        task,
+        seeds,
+        tuple(methods),
+        tuple(splits),
+        resources,
+        slurm,
+        steps,
+        eval_jobs,
+        checkpoints,
+        every,
+        episodes,
+    )
     keys = [job.key for job in spec.jobs()]
     if len(set(keys)) != len(keys):
         raise _fail(path, "methods", "two methods train the same variant on the same objects")

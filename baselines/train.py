@@ -44,8 +44,16 @@ def budget_config(budget: str, variant: str, n_objects: int | None = None) -> Tr
     return config.replace(num_envs=envs_per_object * n_objects, rollouts_per_cycle=passes * envs_per_object * n_objects)
 
 
-def make_vec_env(variant: str, objects: Sequence[str], config: TrainConfig, seed: int, cloud: Any = None,
-                 env_kwargs: dict[str, Any] | None = None, task: str = "rotate", backend: str = "cpu"):  # fmt: skip
+def make_vec_env(
+    variant: str,
+    objects: Sequence[str],
+    config: TrainConfig,
+    seed: int,
+    cloud: Any = None,
+    env_kwargs: dict[str, Any] | None = None,
+    task: str = "rotate",
+    backend: str = "cpu",
+):
     """SB3 ``VecEnv`` over the batched vector env of ``task``: ``num_envs`` sub-envs, each object its own.
 
     ``dexbench.make_sb3_vec_env(..., vectorization="batched")``: one process, MuJoCo's batched stepping on a
@@ -59,12 +67,23 @@ def make_vec_env(variant: str, objects: Sequence[str], config: TrainConfig, seed
 
     kwargs = {"max_episode_steps": episode_steps(env_kwargs, task), **(env_kwargs or {})}
     shared = config.clouds == "original"  # the original's envs of one object drew the same points
-    wrappers = ((partial(BatchedPointCloudObservation, settings=cloud, shared_object_draws=shared),)
-                if observes_clouds(variant, config) else ())  # fmt: skip
+    wrappers = (
+        (partial(BatchedPointCloudObservation, settings=cloud, shared_object_draws=shared),)
+        if observes_clouds(variant, config)
+        else ()
+    )
     if backend != "cpu":
         kwargs["backend"] = backend
-    return dexbench.make_sb3_vec_env(list(objects), config.num_envs, vectorization="batched", wrappers=wrappers,
-                                     seed=seed, task=task, collision=config.collision, **kwargs)  # fmt: skip
+    return dexbench.make_sb3_vec_env(
+        list(objects),
+        config.num_envs,
+        vectorization="batched",
+        wrappers=wrappers,
+        seed=seed,
+        task=task,
+        collision=config.collision,
+        **kwargs,
+    )
 
 
 def observes_clouds(variant: str, config: TrainConfig) -> bool:
@@ -78,16 +97,30 @@ def _policy(variant: str, config: TrainConfig, cloud: Any, finetune: bool) -> tu
     kwargs: dict[str, Any] = {"net_arch": list(config.hidden)}
     if variant != "geometry":
         return "MultiInputPolicy", kwargs
-    kwargs["geometry"] = {"in_channels": 2 * cloud.channels, "critic_outputs": config.critic_outputs,
-                          "freeze": not finetune, "bn_train": config.encoder_bn_train}  # fmt: skip
+    kwargs["geometry"] = {
+        "in_channels": 2 * cloud.channels,
+        "critic_outputs": config.critic_outputs,
+        "freeze": not finetune,
+        "bn_train": config.encoder_bn_train,
+    }
     if config.point_features != "encoder" or config.feature_norm:  # the keys older runs' models never had
-        kwargs["geometry"] |= {"point_features": config.point_features, "feature_norm": config.feature_norm,
-                               "feature_clip": config.norm_clip}  # fmt: skip
+        kwargs["geometry"] |= {
+            "point_features": config.point_features,
+            "feature_norm": config.feature_norm,
+            "feature_clip": config.norm_clip,
+        }
     return GeometryPolicy, kwargs
 
 
-def make_model(variant: str, env: Any, config: TrainConfig, seed: int = 0, finetune: bool = False,
-               cloud: Any = None, device: str = "cpu"):  # fmt: skip
+def make_model(
+    variant: str,
+    env: Any,
+    config: TrainConfig,
+    seed: int = 0,
+    finetune: bool = False,
+    cloud: Any = None,
+    device: str = "cpu",
+):
     """A :class:`~baselines.sb3_ext.DexDDPG` for ``variant`` on ``env`` (trained by :mod:`baselines.cycle`)."""
     from stable_baselines3.common.buffers import DictReplayBuffer
 
@@ -98,11 +131,20 @@ def make_model(variant: str, env: Any, config: TrainConfig, seed: int = 0, finet
         raise ValueError(f"variant must be one of {VARIANTS}, got {variant!r}")
     policy, policy_kwargs = _policy(variant, config, cloud or run_settings(config), finetune)
     return DexDDPG(
-        policy, env, norm_clip=config.norm_clip, obs_clip=config.obs_clip, norm_prior=config.normalizer_prior,
-        buffer_size=1, replay_buffer_class=DictReplayBuffer,  # the cycle trainer keeps its own episode buffers
-        tau=1.0 - config.polyak, gamma=config.gamma, policy_kwargs=policy_kwargs, seed=seed, device=device,
+        policy,
+        env,
+        norm_clip=config.norm_clip,
+        obs_clip=config.obs_clip,
+        norm_prior=config.normalizer_prior,
+        buffer_size=1,
+        replay_buffer_class=DictReplayBuffer,  # the cycle trainer keeps its own episode buffers
+        tau=1.0 - config.polyak,
+        gamma=config.gamma,
+        policy_kwargs=policy_kwargs,
+        seed=seed,
+        device=device,
         verbose=0,
-    )  # fmt: skip
+    )
 
 
 def load_encoder_into(model: Any, checkpoint: str | Path, cloud: Any = None) -> None:
@@ -112,17 +154,24 @@ def load_encoder_into(model: Any, checkpoint: str | Path, cloud: Any = None) -> 
 
     encoder, ckpt = load_encoder(checkpoint)
     if cloud is not None and encoder.in_channels != 2 * cloud.channels:
-        raise ValueError(f"{checkpoint}: the encoder takes {encoder.in_channels} channels, the run's clouds give "
-                         f"{2 * cloud.channels}; pre-train with the same cloud settings")  # fmt: skip
+        raise ValueError(
+            f"{checkpoint}: the encoder takes {encoder.in_channels} channels, the run's clouds give "
+            f"{2 * cloud.channels}; pre-train with the same cloud settings"
+        )
     theirs = ckpt.get("cloud") or {}
     if cloud is not None and theirs:
-        differ = [k for k in ("sampling", "normalization", "vertex_normals", "normals")
-                  if theirs.get(k, PointCloudSettings().to_dict()[k]) != getattr(cloud, k)]  # fmt: skip
+        differ = [
+            k
+            for k in ("sampling", "normalization", "vertex_normals", "normals")
+            if theirs.get(k, PointCloudSettings().to_dict()[k]) != getattr(cloud, k)
+        ]
         if differ:
             pairs = ", ".join(f"{k} {theirs.get(k)!r} vs {getattr(cloud, k)!r}" for k in differ)
             kind = "original" if cloud.per_cloud else "surface"
-            raise ValueError(f"{checkpoint}: the encoder was pre-trained on other clouds than the run's ({pairs}); "
-                             f"pre-train with `dexbench train encoder --clouds {kind}`")  # fmt: skip
+            raise ValueError(
+                f"{checkpoint}: the encoder was pre-trained on other clouds than the run's ({pairs}); "
+                f"pre-train with `dexbench train encoder --clouds {kind}`"
+            )
     if not getattr(model.policy, "pointnets", lambda: [])():
         raise ValueError("the model has no PointNet to load an encoder into")
     for net in model.policy.pointnets():
@@ -136,8 +185,9 @@ def episode_steps(env_kwargs: dict[str, Any] | None, task: str = "rotate") -> in
     return int((env_kwargs or {}).get("max_episode_steps", get_task(task).max_episode_steps))
 
 
-def reward_function(objects: Sequence[str], collision: str, env_kwargs: dict[str, Any] | None = None,
-                    task: str = "rotate") -> Callable:  # fmt: skip
+def reward_function(
+    objects: Sequence[str], collision: str, env_kwargs: dict[str, Any] | None = None, task: str = "rotate"
+) -> Callable:
     """The env's batched ``compute_reward(achieved_goal, desired_goal)`` (one in-process env, for HER)."""
     import gymnasium as gym
 
@@ -146,8 +196,15 @@ def reward_function(objects: Sequence[str], collision: str, env_kwargs: dict[str
     return lambda achieved, desired: probe.compute_reward(achieved, desired, None)
 
 
-def check_inputs(variant: str, objects: Sequence[str], config: TrainConfig, seed: int,
-                 encoder: str | Path | None, task: str = "rotate", finetune: bool = False) -> None:  # fmt: skip
+def check_inputs(
+    variant: str,
+    objects: Sequence[str],
+    config: TrainConfig,
+    seed: int,
+    encoder: str | Path | None,
+    task: str = "rotate",
+    finetune: bool = False,
+) -> None:
     """Every argument, before any work: one-line ``ValueError``/``FileNotFoundError`` naming the input."""
     from dexbench.tasks import get_task
 
@@ -159,8 +216,10 @@ def check_inputs(variant: str, objects: Sequence[str], config: TrainConfig, seed
     config.check(len(objects))
     if variant == "geometry" and not config.observes_clouds:
         if encoder is not None or finetune:
-            raise ValueError("the constant-feature control (point_features='constant') has no PointNet: drop "
-                             "--encoder and --finetune")  # fmt: skip
+            raise ValueError(
+                "the constant-feature control (point_features='constant') has no PointNet: drop "
+                "--encoder and --finetune"
+            )
     elif variant == "geometry":
         if finetune and config.point_features == "cached":
             raise ValueError("point_features='cached' stores a frozen encoder's feature: it cannot --finetune")
@@ -231,8 +290,9 @@ def read_state(ckpt: Path) -> dict[str, Any]:
     try:
         state = json.loads(path.read_text())
     except (OSError, UnicodeDecodeError, ValueError, RecursionError) as err:
-        raise ValueError(f"{path} is damaged ({type(err).__name__}); remove the run folder's checkpoints/ to start "
-                         "afresh") from None  # fmt: skip
+        raise ValueError(
+            f"{path} is damaged ({type(err).__name__}); remove the run folder's checkpoints/ to start afresh"
+        ) from None
     if not isinstance(state, dict):
         raise ValueError(f"{path} is not a checkpoint state (a JSON object)")
     for key in ("env_steps", "cycles"):
@@ -274,8 +334,10 @@ def _resume(run_dir: Path, trainer: Any, log: Callable[[str], None]) -> bool:
     try:
         loaded = DexDDPG.load(ckpt / files["model"], env=trainer.env, device=trainer.device)
     except Exception as err:  # noqa: BLE001 - any damage of the run's own checkpoint is one line
-        raise ValueError(f"{ckpt / files['model']} cannot be resumed ({type(err).__name__}); remove the run "
-                         "folder's checkpoints/ to start afresh") from None  # fmt: skip
+        raise ValueError(
+            f"{ckpt / files['model']} cannot be resumed ({type(err).__name__}); remove the run "
+            "folder's checkpoints/ to start afresh"
+        ) from None
     trainer.model.policy.load_state_dict(loaded.policy.state_dict())
     trainer.model.actor.optimizer.load_state_dict(loaded.actor.optimizer.state_dict())
     trainer.model.critic.optimizer.load_state_dict(loaded.critic.optimizer.state_dict())
@@ -284,8 +346,10 @@ def _resume(run_dir: Path, trainer: Any, log: Callable[[str], None]) -> bool:
     try:
         trainer.replay.load(ckpt / files["replay"])
     except (OSError, ValueError, KeyError, SyntaxError, TypeError, EOFError) as err:
-        raise ValueError(f"{ckpt / files['replay']} cannot be resumed ({str(err).splitlines()[0][:120] or err!r}); "
-                         "remove the run folder's checkpoints/ to start afresh") from None  # fmt: skip
+        raise ValueError(
+            f"{ckpt / files['replay']} cannot be resumed ({str(err).splitlines()[0][:120] or err!r}); "
+            "remove the run folder's checkpoints/ to start afresh"
+        ) from None
     state = read_state(ckpt)
     trainer.env_steps, trainer.cycles = state["env_steps"], state["cycles"]
     _truncate_progress(run_dir / "progress.csv", trainer.cycles)
@@ -295,9 +359,18 @@ def _resume(run_dir: Path, trainer: Any, log: Callable[[str], None]) -> bool:
     return True
 
 
-def write_card(run_dir: Path, variant: str, objects: Sequence[str], config: TrainConfig, seed: int, env_steps: int,
-               cloud: Any, hyperparameters: dict[str, Any], env_kwargs: dict[str, Any] | None = None,
-               task: str = "rotate") -> Path:  # fmt: skip
+def write_card(
+    run_dir: Path,
+    variant: str,
+    objects: Sequence[str],
+    config: TrainConfig,
+    seed: int,
+    env_steps: int,
+    cloud: Any,
+    hyperparameters: dict[str, Any],
+    env_kwargs: dict[str, Any] | None = None,
+    task: str = "rotate",
+) -> Path:
     """The policy card (``dexbench.eval.card.PolicyCard``) beside ``model.zip``: how ``dexbench eval`` loads it.
 
     It states the ``task`` (and the task's ``env_id``, e.g. ``DexReorient-cube-v2``): ``dexbench eval`` evaluates
@@ -307,12 +380,17 @@ def write_card(run_dir: Path, variant: str, objects: Sequence[str], config: Trai
 
     observation = "point_cloud" if observes_clouds(variant, config) else "state"
     card = PolicyCard(
-        method_name=f"ddpg-her-{variant}", algorithm="DDPG+HER", loader="dexddpg",
-        observation=observation, point_cloud=cloud.to_dict() if observes_clouds(variant, config) else None, task=task,
-        env_id=dexbench.env_id(objects[0], task=task), env_kwargs={"collision": config.collision, **(env_kwargs or {})},
+        method_name=f"ddpg-her-{variant}",
+        algorithm="DDPG+HER",
+        loader="dexddpg",
+        observation=observation,
+        point_cloud=cloud.to_dict() if observes_clouds(variant, config) else None,
+        task=task,
+        env_id=dexbench.env_id(objects[0], task=task),
+        env_kwargs={"collision": config.collision, **(env_kwargs or {})},
         training={"objects": list(objects), "env_steps": int(env_steps), "seed": int(seed), "variant": variant},
         hyperparameters=hyperparameters,
-    )  # fmt: skip
+    )
     return card.write(run_dir)
 
 
@@ -363,21 +441,49 @@ def train(
 
     from dexbench.eval.outputs import path_lock
 
-    args = dict(objects=objects, config=config, seed=seed, encoder=encoder, finetune=finetune, resume=resume,
-                budget=budget, env_kwargs=env_kwargs, task=task, log=log, progress=progress, threads=threads,
-                backend=backend)  # fmt: skip
+    args = dict(
+        objects=objects,
+        config=config,
+        seed=seed,
+        encoder=encoder,
+        finetune=finetune,
+        resume=resume,
+        budget=budget,
+        env_kwargs=env_kwargs,
+        task=task,
+        log=log,
+        progress=progress,
+        threads=threads,
+        backend=backend,
+    )
     try:
         with path_lock(Path(run_dir)):
             return _train_run(variant, Path(run_dir), **args)
     except filelock.Timeout:
-        raise ValueError(f"{run_dir}: another training is writing this run folder now; wait for it to end (then "
-                         "--resume it) or choose another --run-dir") from None  # fmt: skip
+        raise ValueError(
+            f"{run_dir}: another training is writing this run folder now; wait for it to end (then "
+            "--resume it) or choose another --run-dir"
+        ) from None
 
 
-def _train_run(variant: str, run_dir: Path, *, objects: Sequence[str], config: TrainConfig, seed: int,
-               encoder: str | Path | None, finetune: bool, resume: bool, budget: str | None,
-               env_kwargs: dict[str, Any] | None, task: str, log: Callable[[str], None], progress: bool, threads: int,
-               backend: str) -> Path:  # fmt: skip
+def _train_run(
+    variant: str,
+    run_dir: Path,
+    *,
+    objects: Sequence[str],
+    config: TrainConfig,
+    seed: int,
+    encoder: str | Path | None,
+    finetune: bool,
+    resume: bool,
+    budget: str | None,
+    env_kwargs: dict[str, Any] | None,
+    task: str,
+    log: Callable[[str], None],
+    progress: bool,
+    threads: int,
+    backend: str,
+) -> Path:
     """:func:`train`, holding the run folder's lock."""
     import torch
 
@@ -387,9 +493,18 @@ def _train_run(variant: str, run_dir: Path, *, objects: Sequence[str], config: T
 
     run_dir = Path(run_dir)
     check_inputs(variant, objects, config, seed, encoder, task, finetune)
-    meta = run_meta(task=task, variant=variant, objects=list(objects), seed=seed, budget=budget,
-                    config=config.to_dict(), encoder=str(encoder) if encoder else None, finetune=finetune,
-                    env_kwargs=env_kwargs or {}, backend=backend)  # fmt: skip
+    meta = run_meta(
+        task=task,
+        variant=variant,
+        objects=list(objects),
+        seed=seed,
+        budget=budget,
+        config=config.to_dict(),
+        encoder=str(encoder) if encoder else None,
+        finetune=finetune,
+        env_kwargs=env_kwargs or {},
+        backend=backend,
+    )
     stored = _stored_run(run_dir, resume, json.loads(json.dumps(meta)), log)
     device = resolve_device(config.device)
     if device.type == "cpu":
@@ -402,8 +517,9 @@ def _train_run(variant: str, run_dir: Path, *, objects: Sequence[str], config: T
             load_encoder_into(model, encoder, cloud)
         poser = CloudPoser(objects, cloud, config.collision, device) if observes_clouds(variant, config) else None
         reward = reward_function(objects, config.collision, env_kwargs, task)
-        trainer = CycleTrainer(model, env, objects, config, reward, seed=seed, poser=poser,
-                               horizon=episode_steps(env_kwargs, task))  # fmt: skip
+        trainer = CycleTrainer(
+            model, env, objects, config, reward, seed=seed, poser=poser, horizon=episode_steps(env_kwargs, task)
+        )
         if backend == "warp":
             if config.point_features == "cached":
                 raise ValueError("point_features='cached' collects on the cpu backend (drop --backend warp)")
@@ -414,8 +530,18 @@ def _train_run(variant: str, run_dir: Path, *, objects: Sequence[str], config: T
         _loop(run_dir, trainer, config, variant, fresh_log=not resumed, progress=progress)
         final = run_dir / "model.zip"
         model.save(final)
-        write_card(run_dir, variant, objects, config, seed, trainer.env_steps, cloud,
-                   {k: meta[k] for k in ("budget", "config", "finetune")}, env_kwargs, task)  # fmt: skip
+        write_card(
+            run_dir,
+            variant,
+            objects,
+            config,
+            seed,
+            trainer.env_steps,
+            cloud,
+            {k: meta[k] for k in ("budget", "config", "finetune")},
+            env_kwargs,
+            task,
+        )
         from baselines.checkpoint import export_policy
 
         export_policy(final, run_dir / POLICY_DIR)  # weights only: dexbench eval loads it without trusting code
@@ -428,9 +554,15 @@ def _train_run(variant: str, run_dir: Path, *, objects: Sequence[str], config: T
 POLICY_DIR = "policy"
 
 #: SB3 logger keys of the ``progress.csv`` columns (``train/`` and ``time/``, as SB3's own algorithms log them).
-SB3_KEYS = {"success_rate": "rollout/success_rate", "actor_loss": "train/actor_loss",
-            "critic_loss": "train/critic_loss", "collect_s": "time/collect_s", "update_s": "time/update_s",
-            "cycle": "time/cycles", "env_steps": "time/total_timesteps"}  # fmt: skip
+SB3_KEYS = {
+    "success_rate": "rollout/success_rate",
+    "actor_loss": "train/actor_loss",
+    "critic_loss": "train/critic_loss",
+    "collect_s": "time/collect_s",
+    "update_s": "time/update_s",
+    "cycle": "time/cycles",
+    "env_steps": "time/total_timesteps",
+}
 
 
 def sb3_logger(run_dir: Path) -> Any:
@@ -493,8 +625,9 @@ def _loop(run_dir: Path, trainer: Any, config: TrainConfig, variant: str, fresh_
         logger.close()
 
 
-def eval_command(run_dir: Path, split: str, objects: Sequence[str] | None = None, task: str = "rotate",
-                 track: str | None = None) -> str:  # fmt: skip
+def eval_command(
+    run_dir: Path, split: str, objects: Sequence[str] | None = None, task: str = "rotate", track: str | None = None
+) -> str:
     """The ``dexbench eval`` command that puts a trained run on the leaderboard (of ``task``, on ``track``).
 
     It evaluates the run's weights-only checkpoint (``<run_dir>/policy``), which loads without
@@ -503,5 +636,7 @@ def eval_command(run_dir: Path, split: str, objects: Sequence[str] | None = None
     target = f"--objects {' '.join(objects)}" if objects else f"--split {split}"
     on_track = f" --track {track}" if track else ""
     name = Path(run_dir).name
-    return (f"dexbench eval --policy {Path(run_dir) / POLICY_DIR} --task {task}{on_track} {target} "
-            f"--out {name}-{objects[0] if objects else split}.json")  # fmt: skip
+    return (
+        f"dexbench eval --policy {Path(run_dir) / POLICY_DIR} --task {task}{on_track} {target} "
+        f"--out {name}-{objects[0] if objects else split}.json"
+    )

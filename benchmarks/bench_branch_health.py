@@ -66,8 +66,10 @@ def _rollout(policy, env: PointCloudObservation, name: str, episodes: int) -> li
 def _swapped(own: dict, poser, other: int, generator) -> dict:
     """``own`` (stacked observations) with object ``other``'s clouds in the same poses: the trainer's cloud poser."""
     body = poser.draw(np.full(len(own["achieved_goal"]), other), generator)
-    clouds = {"point_cloud": poser.pose(body, own["achieved_goal"].astype(np.float64)),
-              "goal_point_cloud": poser.pose_goal(body, own["desired_goal"].astype(np.float64))}  # fmt: skip
+    clouds = {
+        "point_cloud": poser.pose(body, own["achieved_goal"].astype(np.float64)),
+        "goal_point_cloud": poser.pose_goal(body, own["desired_goal"].astype(np.float64)),
+    }
     return {**own, **{k: v.numpy() for k, v in clouds.items()}}
 
 
@@ -103,10 +105,15 @@ def checkpoint_health(folder: Path, objects: tuple[str, ...], episodes: int) -> 
         units = features.point_units(tensors)
     health = feature_health(units, np.asarray(names))
     config = card.hyperparameters["config"]
-    return {"folder": str(folder.relative_to(ROOT)) if folder.is_relative_to(ROOT) else str(folder),
-            "method": card.method_name, "point_features": config.get("point_features", "encoder"),
-            "num_points": config["num_points"], "median_cloud_sensitivity": statistics.median(per_object.values()),
-            "cloud_sensitivity": per_object, **health}  # fmt: skip
+    return {
+        "folder": str(folder.relative_to(ROOT)) if folder.is_relative_to(ROOT) else str(folder),
+        "method": card.method_name,
+        "point_features": config.get("point_features", "encoder"),
+        "num_points": config["num_points"],
+        "median_cloud_sensitivity": statistics.median(per_object.values()),
+        "cloud_sensitivity": per_object,
+        **health,
+    }
 
 
 def _sensitivity(policy, own: dict, other: dict, nxt: dict) -> float:
@@ -118,8 +125,12 @@ def _sensitivity(policy, own: dict, other: dict, nxt: dict) -> float:
 def main(argv: list[str] | None = None) -> int:
     """Measure each checkpoint; print a line each and the medians per method."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--checkpoints", nargs="*", type=Path, help="checkpoint folders (default: every committed "
-                        "point-cloud checkpoint)")  # fmt: skip
+    parser.add_argument(
+        "--checkpoints",
+        nargs="*",
+        type=Path,
+        help="checkpoint folders (default: every committed point-cloud checkpoint)",
+    )
     parser.add_argument("--episodes", type=int, default=2, help="episodes per held-out object")
     parser.add_argument("--objects", nargs="*", default=list(TEST_OBJECTS))
     parser.add_argument("--out", type=Path)
@@ -133,8 +144,11 @@ def main(argv: list[str] | None = None) -> int:
     for folder in folders:
         row = checkpoint_health(Path(folder).resolve(), tuple(args.objects), args.episodes)
         rows.append(row)
-        print(f"{row['folder']}: sensitivity median {row['median_cloud_sensitivity']:.3f}, active units "
-              f"{row['active_units']:.0f}/512, object cosine {row['object_cosine']:.3f}", flush=True)  # fmt: skip
+        print(
+            f"{row['folder']}: sensitivity median {row['median_cloud_sensitivity']:.3f}, active units "
+            f"{row['active_units']:.0f}/512, object cosine {row['object_cosine']:.3f}",
+            flush=True,
+        )
     methods: dict[str, list[float]] = {}
     for row in rows:  # a method: its checkpoints' folder names without the seed (e.g. lite-v2/geometry-clean-lite)
         methods.setdefault(re.sub(r"-s\d+$", "", row["folder"]), []).extend(row["cloud_sensitivity"].values())

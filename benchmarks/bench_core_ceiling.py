@@ -61,8 +61,10 @@ def main(argv: list[str] | None = None) -> int:
     for _ in range(args.repeats):
         one = _timed(names, 0, args)
         start, out = ctx.Barrier(2), ctx.Queue()
-        procs = [ctx.Process(target=_half, args=(part, off, args, start, out))
-                 for part, off in ((names[:half], 0), (names[half:], half))]  # fmt: skip
+        procs = [
+            ctx.Process(target=_half, args=(part, off, args, start, out))
+            for part, off in ((names[:half], 0), (names[half:], half))
+        ]
         for p in procs:
             p.start()
         two = max(out.get() for _ in procs)
@@ -71,8 +73,10 @@ def main(argv: list[str] | None = None) -> int:
         ratios.append(one / two)
         rows.append({"one_process_s": one, "two_processes_s": two})
         print(f"one process {one:6.2f} s   two processes {two:6.2f} s   speed-up {one / two:.2f}x")
-    print(f"median 2-process speed-up over {args.repeats} repeats: {np.median(ratios):.2f}x"
-          f" (range {min(ratios):.2f}-{max(ratios):.2f}), {len(names)} objects")  # fmt: skip
+    print(
+        f"median 2-process speed-up over {args.repeats} repeats: {np.median(ratios):.2f}x"
+        f" (range {min(ratios):.2f}-{max(ratios):.2f}), {len(names)} objects"
+    )
     if args.out is not None:
         envelope.write_result(args.out, {"objects": names, "rows": rows, "median": float(np.median(ratios))})
     return 0

@@ -31,8 +31,12 @@ def make_trainer(objects: list[str], batch: int, threads: int) -> CycleTrainer:
     """A paper-network geometry trainer whose buffers hold one collected cycle."""
     th.set_num_threads(threads)
     th.manual_seed(0)
-    config = BUDGETS["paper"].configs["geometry"].replace(
-        num_envs=len(objects), rollouts_per_cycle=len(objects), batch_per_object=batch, collision="convex_hull"
+    config = (
+        BUDGETS["paper"]
+        .configs["geometry"]
+        .replace(
+            num_envs=len(objects), rollouts_per_cycle=len(objects), batch_per_object=batch, collision="convex_hull"
+        )
     )
     cloud = make_settings(config.num_points)
     env = make_vec_env("geometry", objects, config, seed=0, cloud=cloud)
@@ -74,8 +78,10 @@ def main(argv: list[str] | None = None) -> int:
             seconds[way] += time.perf_counter() - start
     trainer.env.close()
     samples = args.batch * len(args.objects)
-    rows = {way: {"updates_per_s": args.updates / s, "samples_per_s": args.updates * samples / s}
-            for way, s in seconds.items()}  # fmt: skip
+    rows = {
+        way: {"updates_per_s": args.updates / s, "samples_per_s": args.updates * samples / s}
+        for way, s in seconds.items()
+    }
     ratio = rows["shared"]["updates_per_s"] / rows["five"]["updates_per_s"]
     for way, r in rows.items():
         print(f"{way:7} {r['updates_per_s']:8.3f} updates/s  {r['samples_per_s']:9.0f} samples/s")

@@ -64,13 +64,22 @@ def measure(n: int, steps: int, episode: int, settle: int | None, collision: str
     substeps = counted["world_substeps"]
     device_rate = _device_rate(backend, env.config.n_substeps)
     result = {
-        "worlds": n, "steps": steps, "episode_steps": episode, "first_reset_s": round(first_reset, 3),
-        "env_steps_per_s": round(n * steps / wall, 1), "physics_steps_per_s": round(substeps / wall, 1),
-        "device_physics_steps_per_s": round(device_rate, 1), "data_bytes_per_world": round(backend.memory_per_world()),
-        "nconmax_per_world": backend.nconmax, "njmax_per_world": backend.njmax,
-        "distinct_objects": len(set(env.sub_env_objects)), "objects_in_model": len(backend.world.names),
-        "pieces_per_world": backend.world.pieces, "model_builds": backend.builds, "device": backend.device,
-    }  # fmt: skip
+        "worlds": n,
+        "steps": steps,
+        "episode_steps": episode,
+        "first_reset_s": round(first_reset, 3),
+        "env_steps_per_s": round(n * steps / wall, 1),
+        "physics_steps_per_s": round(substeps / wall, 1),
+        "device_physics_steps_per_s": round(device_rate, 1),
+        "data_bytes_per_world": round(backend.memory_per_world()),
+        "nconmax_per_world": backend.nconmax,
+        "njmax_per_world": backend.njmax,
+        "distinct_objects": len(set(env.sub_env_objects)),
+        "objects_in_model": len(backend.world.names),
+        "pieces_per_world": backend.world.pieces,
+        "model_builds": backend.builds,
+        "device": backend.device,
+    }
     env.close()
     result["collect_env_steps_per_s"] = round(_collect_rate(n, episode, settle, collision, device), 1)
     return result
@@ -95,8 +104,9 @@ def _collect_rate(n: int, episode: int, settle: int | None, collision: str, devi
         env = make_vec_env("multitask", objects, config, 0, env_kwargs=kwargs, backend="warp")
     try:
         model = make_model("multitask", env, config, seed=0, device=torch_device)
-        trainer = CycleTrainer(model, env, objects, config, reward_function(objects, collision, kwargs), seed=0,
-                               horizon=episode)  # fmt: skip
+        trainer = CycleTrainer(
+            model, env, objects, config, reward_function(objects, collision, kwargs), seed=0, horizon=episode
+        )
         trainer.collect_on_device()
         trainer._one_pass()  # warm-up: kernels, the CUDA graph, the model's first rows
         wp.synchronize()
@@ -161,9 +171,10 @@ def main(argv: list[str] | None = None) -> None:
             flush=True,
         )
     label = (
-        "tiny run on Warp's CPU device: a smoke run of the script, not a GPU figure" if args.tiny
+        "tiny run on Warp's CPU device: a smoke run of the script, not a GPU figure"
+        if args.tiny
         else f"full run on {rows[0]['device'] if rows else device}"
-    )  # fmt: skip
+    )
     payload = {"label": label, "tiny": bool(args.tiny), "collision": args.collision, "split": "train", "rows": rows}
     if args.out:
         print(f"wrote {write_result(args.out, payload)}")

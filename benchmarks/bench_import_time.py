@@ -40,8 +40,10 @@ def time_import(tree: Path, scratch: Path, run: int, module: str = "dexbench") -
 
 
 def _summary(label: str, times: list[float]) -> str:
-    return (f"{label}: median {statistics.median(times):.3f} s, min {min(times):.3f} s, max {max(times):.3f} s "
-            f"over {len(times)} fresh processes")  # fmt: skip
+    return (
+        f"{label}: median {statistics.median(times):.3f} s, min {min(times):.3f} s, max {max(times):.3f} s "
+        f"over {len(times)} fresh processes"
+    )
 
 
 def main() -> None:

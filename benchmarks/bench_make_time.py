@@ -32,11 +32,14 @@ def main() -> None:
     args = parser.parse_args()
     times = []
     for _ in range(args.repeats):
-        out = subprocess.run([sys.executable, "-c", CODE.format(name=args.object)], capture_output=True, text=True,
-                             check=True)  # fmt: skip
+        out = subprocess.run(
+            [sys.executable, "-c", CODE.format(name=args.object)], capture_output=True, text=True, check=True
+        )
         times.append(float(out.stdout.strip().splitlines()[-1]))
-    print(f"{args.object}: gymnasium.make in a fresh process: median {statistics.median(times):.3f} s, "
-          f"min {min(times):.3f} s, max {max(times):.3f} s over {len(times)} runs")
+    print(
+        f"{args.object}: gymnasium.make in a fresh process: median {statistics.median(times):.3f} s, "
+        f"min {min(times):.3f} s, max {max(times):.3f} s over {len(times)} runs"
+    )
 
 
 if __name__ == "__main__":

@@ -65,12 +65,20 @@ def measure_loop(variant: str, objects: list[str], config: Any, cycles: int) -> 
     steps = trainer.steps_per_cycle * cycles
     collect, update = sum(s.collect_s for s in stats), sum(s.update_s for s in stats)
     samples = trainer.updates * config.batch_per_object * len(objects) * cycles
-    return {"variant": variant, "objects": len(objects), "device": str(device), "hidden": list(config.hidden),
-            "rollouts_per_cycle": config.rollouts_per_cycle, "num_envs": config.num_envs,
-            "updates_per_cycle": trainer.updates, "env_steps_per_s": steps / (collect + update),
-            "collection_steps_per_s": steps / collect, "learner_samples_per_s": samples / update,
-            "env_steps_per_cpu_s": steps / cpu_seconds,
-            "timed_env_steps": steps}  # fmt: skip
+    return {
+        "variant": variant,
+        "objects": len(objects),
+        "device": str(device),
+        "hidden": list(config.hidden),
+        "rollouts_per_cycle": config.rollouts_per_cycle,
+        "num_envs": config.num_envs,
+        "updates_per_cycle": trainer.updates,
+        "env_steps_per_s": steps / (collect + update),
+        "collection_steps_per_s": steps / collect,
+        "learner_samples_per_s": samples / update,
+        "env_steps_per_cpu_s": steps / cpu_seconds,
+        "timed_env_steps": steps,
+    }
 
 
 def measure_learner(n_objects: int, hidden: tuple[int, ...], batch: int, updates: int, device: str) -> dict[str, Any]:
@@ -80,9 +88,15 @@ def measure_learner(n_objects: int, hidden: tuple[int, ...], batch: int, updates
     from dexbench.objects import objects_of
 
     names = list(objects_of("train"))[:n_objects] if n_objects > 1 else ["cube"]
-    config = budget_config("paper", "oracle").replace(hidden=hidden, batch_per_object=batch, num_envs=1,
-                                                      rollouts_per_cycle=1, collision="convex_hull", device=device,
-                                                      buffer_per_object=2_000)  # fmt: skip
+    config = budget_config("paper", "oracle").replace(
+        hidden=hidden,
+        batch_per_object=batch,
+        num_envs=1,
+        rollouts_per_cycle=1,
+        collision="convex_hull",
+        device=device,
+        buffer_per_object=2_000,
+    )
     env = make_vec_env("oracle", ["cube"], config, seed=0)
     env.dexbench_objects = (names[0],)
     try:
@@ -99,9 +113,15 @@ def measure_learner(n_objects: int, hidden: tuple[int, ...], batch: int, updates
         seconds = time.perf_counter() - start
     finally:
         env.close()
-    return {"objects": n_objects, "batch_per_object": batch, "hidden": list(hidden), "device": str(trainer.device),
-            "updates": updates, "seconds_per_update": seconds / updates,
-            "samples_per_s": updates * batch * n_objects / seconds}  # fmt: skip
+    return {
+        "objects": n_objects,
+        "batch_per_object": batch,
+        "hidden": list(hidden),
+        "device": str(trainer.device),
+        "updates": updates,
+        "seconds_per_update": seconds / updates,
+        "samples_per_s": updates * batch * n_objects / seconds,
+    }
 
 
 def _fill_synthetic(trainer: Any, episodes_per_object: int) -> None:
@@ -111,9 +131,12 @@ def _fill_synthetic(trainer: Any, episodes_per_object: int) -> None:
     count = n * episodes_per_object
     quat = rng.normal(size=(count, horizon + 1, 4)).astype(np.float32)
     quat /= np.linalg.norm(quat, axis=-1, keepdims=True)
-    episodes = {"obs": rng.normal(size=(count, horizon + 1, arrays["obs"].shape[-1])).astype(np.float32),
-                "ag": quat, "g": quat[:, :horizon].copy(),
-                "actions": rng.uniform(-1, 1, (count, horizon, arrays["actions"].shape[-1])).astype(np.float32)}
+    episodes = {
+        "obs": rng.normal(size=(count, horizon + 1, arrays["obs"].shape[-1])).astype(np.float32),
+        "ag": quat,
+        "g": quat[:, :horizon].copy(),
+        "actions": rng.uniform(-1, 1, (count, horizon, arrays["actions"].shape[-1])).astype(np.float32),
+    }
     trainer.replay.store(np.repeat(np.arange(n), episodes_per_object), episodes)
     trainer.update_normalizer(episodes)
 
@@ -135,17 +158,24 @@ def project(collect_rate: float, oracle_learner: float, multitask_learner: float
     from baselines.configs import BUDGETS
 
     out = {}
-    for name, variant, n_objects, learner in (("oracle_40M", "oracle", 1, oracle_learner),
-                                              ("multitask_200M", "multitask", 85, multitask_learner)):  # fmt: skip
+    for name, variant, n_objects, learner in (
+        ("oracle_40M", "oracle", 1, oracle_learner),
+        ("multitask_200M", "multitask", 85, multitask_learner),
+    ):
         config = BUDGETS["paper"].configs[variant]
         per_cycle = config.rollouts_per_cycle * 100
         samples_per_step = config.updates_per_cycle(n_objects, 100) * config.batch_per_object * n_objects / per_cycle
         steps = config.total_env_steps
         collect_h, learn_h = steps / collect_rate / 3600, steps * samples_per_step / learner / 3600
-        out[name] = {"env_steps": steps, "samples_per_env_step": samples_per_step, "collection_h": collect_h,
-                     "learner_h": learn_h, "total_h": collect_h + learn_h,
-                     "arithmetic": f"{steps:.3g} / {collect_rate:.0f} steps/s + {steps:.3g} x {samples_per_step:.2f} / "
-                     f"{learner:.0f} samples/s = {collect_h:.2f} h + {learn_h:.2f} h"}  # fmt: skip
+        out[name] = {
+            "env_steps": steps,
+            "samples_per_env_step": samples_per_step,
+            "collection_h": collect_h,
+            "learner_h": learn_h,
+            "total_h": collect_h + learn_h,
+            "arithmetic": f"{steps:.3g} / {collect_rate:.0f} steps/s + {steps:.3g} x {samples_per_step:.2f} / "
+            f"{learner:.0f} samples/s = {collect_h:.2f} h + {learn_h:.2f} h",
+        }
     return out
 
 
@@ -167,8 +197,12 @@ def measure_collection(num_envs: int, passes: int, device: str) -> dict[str, Any
     finally:
         env.close()
     steps = num_envs * 100 * passes
-    return {"num_envs": num_envs, "device": str(trainer.device), "collection_steps_per_s": steps / seconds,
-            "collection_steps_per_cpu_s": steps / cpu_seconds}  # fmt: skip
+    return {
+        "num_envs": num_envs,
+        "device": str(trainer.device),
+        "collection_steps_per_s": steps / seconds,
+        "collection_steps_per_cpu_s": steps / cpu_seconds,
+    }
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -209,8 +243,9 @@ def run_matrix(args: argparse.Namespace) -> dict[str, Any]:
             doc["loop"].append(row)
             print(json.dumps(row), flush=True)
     for n_objects in (1, 85):
-        row = measure_learner(n_objects, (768, 768, 768), 256, args.learner_updates if n_objects == 1 else 3,
-                              args.device)  # fmt: skip
+        row = measure_learner(
+            n_objects, (768, 768, 768), 256, args.learner_updates if n_objects == 1 else 3, args.device
+        )
         doc["learner"].append(row)
         print(json.dumps(row), flush=True)
     if args.collection:
@@ -226,9 +261,13 @@ def main() -> None:
     args = _parser().parse_args()
     envelope.mark_start()
     torch.set_num_threads(1 if args.device == "cpu" else max(1, (os.cpu_count() or 2) // 4))
-    meta = {"machine": platform.processor() or platform.machine(), "cpus": os.cpu_count(),
-            "torch_threads": torch.get_num_threads(), "cuda": torch.cuda.get_device_name(0)
-            if torch.cuda.is_available() else None, "command": " ".join(sys.argv)}  # fmt: skip
+    meta = {
+        "machine": platform.processor() or platform.machine(),
+        "cpus": os.cpu_count(),
+        "torch_threads": torch.get_num_threads(),
+        "cuda": torch.cuda.get_device_name(0) if torch.cuda.is_available() else None,
+        "command": " ".join(sys.argv),
+    }
     doc = meta | (run_projection(args) if args.projection else run_matrix(args))
     if "projection" in doc:
         for name, row in doc["projection"].items():

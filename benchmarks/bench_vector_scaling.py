@@ -125,8 +125,9 @@ def run_episodes(env: Any, actions: np.ndarray, timer: BatchStepTimer) -> tuple[
     return out, obs["observation"]
 
 
-def baseline(names: list[str], args: argparse.Namespace, timer: BatchStepTimer,
-             first_seed: int = 0) -> dict[str, tuple[Timing, np.ndarray]]:  # fmt: skip
+def baseline(
+    names: list[str], args: argparse.Namespace, timer: BatchStepTimer, first_seed: int = 0
+) -> dict[str, tuple[Timing, np.ndarray]]:
     """Per object ``k``: one ``gymnasium.make`` env seeded ``first_seed + k``, its episodes; timing, last obs."""
     out = {}
     for k, name in enumerate(names, first_seed):
@@ -177,13 +178,15 @@ def loop_run(names: list[str], args: argparse.Namespace, timer: BatchStepTimer) 
     return timing, last
 
 
-def vector_run(names: list[str], nthread: int, clouds: bool, args: argparse.Namespace,
-               timer: BatchStepTimer) -> tuple[Timing, float, np.ndarray]:  # fmt: skip
+def vector_run(
+    names: list[str], nthread: int, clouds: bool, args: argparse.Namespace, timer: BatchStepTimer
+) -> tuple[Timing, float, np.ndarray]:
     """One vector configuration: sub-env i runs its baseline's object, seed and actions; timing, RSS, last obs."""
     k, actions = sub_env_work(names, args)
     before = rss_mb()
-    env: Any = DexRotateVectorEnv(len(names), object_name=names, collision=args.collision, nthread=nthread,
-                                  max_episode_steps=None)  # fmt: skip
+    env: Any = DexRotateVectorEnv(
+        len(names), object_name=names, collision=args.collision, nthread=nthread, max_episode_steps=None
+    )
     if clouds:
         env = BatchedPointCloudObservation(env, num_points=128)
     env.reset(seed=k)
@@ -201,11 +204,18 @@ def row(label: str, n: int, t: int, timing: Timing, base: list[Timing], rss: flo
     inside = timing.extra.get("batch_cpu_s", 0.0)
     python = (timing.extra["main_cpu_s"] - inside) / inside if t == 1 and inside else None
     return {
-        "config": label, "num_envs": n, "nthread": t, "env_steps_per_s": 1 / wall, "x_baseline": base_wall / wall,
-        "cpu_x_baseline": base_cpu / cpu, "baseline_steps_per_s": 1 / base_wall,
-        "reset_ms_per_sub_env": 1e3 * timing.reset_s / timing.resets / n, "python_share": python,
-        "step_cpu_s_per_sub_env_step": timing.step_cpu_s / timing.steps / n, "rss_mb": rss,
-    }  # fmt: skip
+        "config": label,
+        "num_envs": n,
+        "nthread": t,
+        "env_steps_per_s": 1 / wall,
+        "x_baseline": base_wall / wall,
+        "cpu_x_baseline": base_cpu / cpu,
+        "baseline_steps_per_s": 1 / base_wall,
+        "reset_ms_per_sub_env": 1e3 * timing.reset_s / timing.resets / n,
+        "python_share": python,
+        "step_cpu_s_per_sub_env_step": timing.step_cpu_s / timing.steps / n,
+        "rss_mb": rss,
+    }
 
 
 def measure(args: argparse.Namespace) -> list[dict[str, Any]]:
@@ -228,8 +238,15 @@ def measure(args: argparse.Namespace) -> list[dict[str, Any]]:
                 runs.append((f"N={n} T={t}" + (" +clouds" if clouds else ""), n, t, names, timing, rss, same))
     second = baseline(needed, args, timer)
     one_env = 1 / np.mean([first[o][0].per_step() for o in needed])
-    rows = [{"config": "one env (mean of the objects)", "num_envs": 1, "nthread": 1, "env_steps_per_s": one_env,
-             "python_share": None}]  # fmt: skip
+    rows = [
+        {
+            "config": "one env (mean of the objects)",
+            "num_envs": 1,
+            "nthread": 1,
+            "env_steps_per_s": one_env,
+            "python_share": None,
+        }
+    ]
     for label, n, t, names, timing, rss, same in runs:
         base = [first[o][0] for o in names] + [second[o][0] for o in names]
         loop_x = loops[n].per_step() / (timing.per_step() / n) / n
@@ -266,18 +283,22 @@ def summarise(repeats: list[list[dict[str, Any]]]) -> list[dict[str, Any]]:
 
 def print_table(rows: list[dict[str, Any]]) -> None:
     """The rows as a fixed-width table."""
-    print(f"{'config':30} {'steps/s':>8} {'x one':>6} {'cpu x':>6} {'x loop':>6} {'reset ms':>8} {'python':>7}"
-          f" {'clouds':>7}"
-          f" {'RSS MB':>7} {'same work':>9}")  # fmt: skip
+    print(
+        f"{'config':30} {'steps/s':>8} {'x one':>6} {'cpu x':>6} {'x loop':>6} {'reset ms':>8} {'python':>7}"
+        f" {'clouds':>7}"
+        f" {'RSS MB':>7} {'same work':>9}"
+    )
     for r in rows:
         if "x_baseline" not in r:
             print(f"{r['config']:30} {r['env_steps_per_s']:8.0f}")
             continue
         py = f"{r['python_share']:.1%}" if r["python_share"] is not None else "-"
         cloud = f"{r['cloud_cost_cpu']:.1%}" if "cloud_cost_cpu" in r else "-"
-        print(f"{r['config']:30} {r['env_steps_per_s']:8.0f} {r['x_baseline']:6.2f} {r['cpu_x_baseline']:6.2f}"
-              f" {r['x_env_loop']:6.2f} {r['reset_ms_per_sub_env']:8.2f} {py:>7} {cloud:>7} {r['rss_mb']:7.1f}"
-              f" {'yes' if r['same_work'] else 'NO':>9}")  # fmt: skip
+        print(
+            f"{r['config']:30} {r['env_steps_per_s']:8.0f} {r['x_baseline']:6.2f} {r['cpu_x_baseline']:6.2f}"
+            f" {r['x_env_loop']:6.2f} {r['reset_ms_per_sub_env']:8.2f} {py:>7} {cloud:>7} {r['rss_mb']:7.1f}"
+            f" {'yes' if r['same_work'] else 'NO':>9}"
+        )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -303,12 +324,19 @@ def main(argv: list[str] | None = None) -> int:
     print_table(rows)
     for r in rows:
         if "x_baseline_range" in r:
-            ranges = "  ".join(f"{k} {lo:.2f}-{hi:.2f}" for k in RATIOS if (f"{k}_range" in r)
-                               for lo, hi in [r[f"{k}_range"]])  # fmt: skip
+            ranges = "  ".join(
+                f"{k} {lo:.2f}-{hi:.2f}" for k in RATIOS if (f"{k}_range" in r) for lo, hi in [r[f"{k}_range"]]
+            )
             print(f"  {r['config']:28} range: {ranges}")
     if args.out is not None:
-        payload = {"args": {k: str(v) for k, v in vars(args).items()}, "load_before": load_before,
-                   "load_after": load_after, "cpus": os.cpu_count(), "rows": rows, "repeats": repeats}  # fmt: skip
+        payload = {
+            "args": {k: str(v) for k, v in vars(args).items()},
+            "load_before": load_before,
+            "load_after": load_after,
+            "cpus": os.cpu_count(),
+            "rows": rows,
+            "repeats": repeats,
+        }
         envelope.write_result(args.out, payload)
     return 0
 

@@ -54,8 +54,10 @@ def rates() -> dict[str, object]:
         width = 768 if row["size"] == "paper" else 256
         per_step.setdefault(f"{row['variant']}/{width}", 1.0 / row["env_steps_per_cpu_s"])
     lite2 = RESULTS / "lite-v2"  # the Lite v2 references: the cached point feature and the constant control
-    for pattern, key in (("geometry-clean-lite-s*.csv", "geometry-cached/256/128"),
-                         ("geometry-clean-constant-lite-s*.csv", "geometry-constant/256")):  # fmt: skip
+    for pattern, key in (
+        ("geometry-clean-lite-s*.csv", "geometry-cached/256/128"),
+        ("geometry-clean-constant-lite-s*.csv", "geometry-constant/256"),
+    ):
         runs = sorted(p for p in lite2.glob(pattern) if not p.name.endswith(".health.csv"))
         if runs:
             per_step[key] = median(curve_rate(p) for p in runs)
@@ -66,13 +68,17 @@ def rates() -> dict[str, object]:
     lite_encoders = sorted(lite.glob("encoder-s*.json"))
     if lite_encoders:
         samples = LITE_ENCODER["epochs"] * LITE_ENCODER["samples_per_epoch"]
-        encoders[str(LITE_ENCODER["num_points"])] = median(json.loads(p.read_text())["train_seconds"] / samples
-                                                           for p in lite_encoders)  # fmt: skip
+        encoders[str(LITE_ENCODER["num_points"])] = median(
+            json.loads(p.read_text())["train_seconds"] / samples for p in lite_encoders
+        )
     reduced = json.loads((RESULTS / "reduced" / "encoder_metrics.json").read_text())
     encoders["128"] = reduced["train_seconds"] / (30 * 8500)
-    return {"machine": f"{platform.machine()}, 2 CPU cores (shared)", "command": "python -m benchmarks.sweep_rates",
-            "core_s_per_env_step": dict(sorted(per_step.items())),
-            "encoder_core_s_per_sample": encoders}  # fmt: skip
+    return {
+        "machine": f"{platform.machine()}, 2 CPU cores (shared)",
+        "command": "python -m benchmarks.sweep_rates",
+        "core_s_per_env_step": dict(sorted(per_step.items())),
+        "encoder_core_s_per_sample": encoders,
+    }
 
 
 def main(argv: list[str] | None = None) -> int:

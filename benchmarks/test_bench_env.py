@@ -55,11 +55,17 @@ def test_step_rate_and_overhead(benchmark, name):
     env_rate, mj_rate = 1.0 / per_env, 20.0 / per_raw
     overhead = 1.0 - env_rate / (mj_rate / 20.0)
     benchmark.extra_info.update(
-        {"env_steps_per_s": env_rate, "mj_steps_per_s": mj_rate, "overhead_fraction": overhead,
-         "hulls": env.object_model.asset_metadata["hull_count"]}
-    )  # fmt: skip
-    print(f"\n{name}: env {env_rate:.0f} steps/s, mj_step {mj_rate:.0f}/s (= {mj_rate / 20:.0f} env-steps/s), "
-          f"overhead {overhead:.1%}")  # fmt: skip
+        {
+            "env_steps_per_s": env_rate,
+            "mj_steps_per_s": mj_rate,
+            "overhead_fraction": overhead,
+            "hulls": env.object_model.asset_metadata["hull_count"],
+        }
+    )
+    print(
+        f"\n{name}: env {env_rate:.0f} steps/s, mj_step {mj_rate:.0f}/s (= {mj_rate / 20:.0f} env-steps/s), "
+        f"overhead {overhead:.1%}"
+    )
 
 
 @pytest.mark.parametrize("name", ["bleach_cleanser"])

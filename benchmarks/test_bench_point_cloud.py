@@ -36,10 +36,13 @@ def test_wrapper_step(benchmark, name):
     for _ in range(200):
         plain.step(action)
     per_step = (time.perf_counter() - t0) / 200
-    benchmark.extra_info.update({"wrapper_s_per_step": per_obs, "env_step_s": per_step,
-                                 "added_fraction": per_obs / per_step})  # fmt: skip
-    print(f"\n{name}: wrapper {per_obs * 1e6:.1f} us per step, env.step {per_step * 1e3:.2f} ms "
-          f"-> +{per_obs / per_step:.1%}")  # fmt: skip
+    benchmark.extra_info.update(
+        {"wrapper_s_per_step": per_obs, "env_step_s": per_step, "added_fraction": per_obs / per_step}
+    )
+    print(
+        f"\n{name}: wrapper {per_obs * 1e6:.1f} us per step, env.step {per_step * 1e3:.2f} ms "
+        f"-> +{per_obs / per_step:.1%}"
+    )
 
 
 @pytest.mark.parametrize("switching", [True, False])

@@ -25,8 +25,9 @@ def random_actions(shape):
 
 
 def vector_env(nthread, clouds=False):
-    env = DexRotateVectorEnv(len(OBJECTS), object_name=OBJECTS, collision="convex_hull", nthread=nthread,
-                             max_episode_steps=None)  # fmt: skip
+    env = DexRotateVectorEnv(
+        len(OBJECTS), object_name=OBJECTS, collision="convex_hull", nthread=nthread, max_episode_steps=None
+    )
     env = BatchedPointCloudObservation(env, num_points=128) if clouds else env
     env.reset(seed=0)
     return env

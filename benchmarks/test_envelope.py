@@ -29,8 +29,18 @@ def test_write_then_read_round_trips(tmp_path: Path, monkeypatch: pytest.MonkeyP
 
 def test_environment_fields() -> None:
     env = envelope.environment()
-    assert set(env) == {"commit", "dirty", "started_utc", "finished_utc", "machine", "cpu_count", "cpu_affinity",
-                        "load_average", "python", "versions"}  # fmt: skip
+    assert set(env) == {
+        "commit",
+        "dirty",
+        "started_utc",
+        "finished_utc",
+        "machine",
+        "cpu_count",
+        "cpu_affinity",
+        "load_average",
+        "python",
+        "versions",
+    }
     assert env["commit"] == "unknown" or len(env["commit"]) == 40
     assert env["dirty"] in (True, False, None)
     assert set(env["machine"]) == {"platform", "architecture", "cpu_model"}

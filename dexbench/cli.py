@@ -93,8 +93,12 @@ def _add_selection(
 ) -> None:
     parser.add_argument("--split", choices=sorted(SPLITS), default=default_split, help="object split")
     parser.add_argument("--objects", nargs="+", metavar="NAME", help="explicit object names (overrides --split)")
-    parser.add_argument("--collision", choices=COLLISIONS, default=collision,
-                        help=f"collision geometry (default: {collision or 'the policy card, else coacd'})")  # fmt: skip
+    parser.add_argument(
+        "--collision",
+        choices=COLLISIONS,
+        default=collision,
+        help=f"collision geometry (default: {collision or 'the policy card, else coacd'})",
+    )
 
 
 # ------------------------------------------------------------------------------------------ assets
@@ -104,14 +108,19 @@ def _cmd_assets_prepare(args: argparse.Namespace) -> int:
 
     names = object_names(args)
     start = time.perf_counter()
-    assets = prepare_many([get_object(n).mesh_request() for n in names], PipelineParams(collision=args.collision),
-                          jobs=args.jobs, progress=not args.quiet)  # fmt: skip
+    assets = prepare_many(
+        [get_object(n).mesh_request() for n in names],
+        PipelineParams(collision=args.collision),
+        jobs=args.jobs,
+        progress=not args.quiet,
+    )
     elapsed = time.perf_counter() - start
     unverified = [a.name for a in assets if a.metadata.get("verified") is False]
     print(f"prepared {len(assets)} object(s) ({args.collision}) in {elapsed:.1f} s", file=sys.stderr)
     if unverified:
-        print(f"unverified source files (allowed by DEXBENCH_ALLOW_UNVERIFIED): {', '.join(unverified)}",
-              file=sys.stderr)  # fmt: skip
+        print(
+            f"unverified source files (allowed by DEXBENCH_ALLOW_UNVERIFIED): {', '.join(unverified)}", file=sys.stderr
+        )
     return 0
 
 
@@ -129,8 +138,10 @@ def _cmd_assets_download(args: argparse.Namespace) -> int:
             print(f"[{done}/{total}] {name}", file=sys.stderr)
 
     report = download_meshes(args.to, names, progress=progress)
-    print(f"{len(report.fetched)} fetched, {len(report.kept)} already there and verified, into {report.folder}",
-          file=sys.stderr)  # fmt: skip
+    print(
+        f"{len(report.fetched)} fetched, {len(report.kept)} already there and verified, into {report.folder}",
+        file=sys.stderr,
+    )
     if report.unverified:
         print(f"unverified (allowed by DEXBENCH_ALLOW_UNVERIFIED): {', '.join(report.unverified)}", file=sys.stderr)
     print(f"export DEXBENCH_ASSET_SOURCE={shlex.quote(str(report.folder))}")
@@ -144,8 +155,11 @@ def _cmd_assets_list(args: argparse.Namespace) -> int:
     names = object_names(args)
     status = cache_status([get_object(n).mesh_request() for n in names], PipelineParams(collision=args.collision))
     if args.json:
-        print(json.dumps({"cache_root": str(cache_root()), "collision": args.collision, "objects": dict(status)},
-                         indent=1))  # fmt: skip
+        print(
+            json.dumps(
+                {"cache_root": str(cache_root()), "collision": args.collision, "objects": dict(status)}, indent=1
+            )
+        )
         return 0
     print(f"cache: {cache_root()}  collision: {args.collision}")
     counts: dict[str, int] = {}
@@ -218,8 +232,11 @@ def _cmd_eval(args: argparse.Namespace) -> int:
             with path_lock(args.out):  # one writer per result file: a second eval with this --out fails at once
                 return _eval_command(args)
         except filelock.Timeout:
-            print(f"dexbench: error: --out {args.out}: another dexbench eval is writing it now; wait for it to "
-                  "finish (a re-run then resumes) or choose another --out", file=sys.stderr)  # fmt: skip
+            print(
+                f"dexbench: error: --out {args.out}: another dexbench eval is writing it now; wait for it to "
+                "finish (a re-run then resumes) or choose another --out",
+                file=sys.stderr,
+            )
             return 2
 
 
@@ -230,10 +247,17 @@ def _eval_command(args: argparse.Namespace) -> int:
     request = prepare_request(args, object_names(args))  # every argument checked, before any work
     start = time.perf_counter()
     _prepare_eval_assets(request, args)
-    per_object = evaluate(request.policies, request.objects, request.settings, jobs=args.jobs,
-                          trust_policy_code=args.trust_policy_code,
-                          progress=not args.quiet, progress_file=request.progress_file, isolate=True,
-                          step_timeout=args.step_timeout)  # fmt: skip
+    per_object = evaluate(
+        request.policies,
+        request.objects,
+        request.settings,
+        jobs=args.jobs,
+        trust_policy_code=args.trust_policy_code,
+        progress=not args.quiet,
+        progress_file=request.progress_file,
+        isolate=True,
+        step_timeout=args.step_timeout,
+    )
     write_request_result(request, per_object, time.perf_counter() - start, args.jobs)
     return 0
 
@@ -248,51 +272,91 @@ def _prepare_eval_assets(request: EvalRequest, args: argparse.Namespace) -> None
     from dexbench_assets import PipelineParams, prepare_many
 
     requests = [get_object(name).mesh_request() for name in request.objects]
-    prepare_many(requests, PipelineParams(collision=request.settings.collision), jobs=args.jobs,
-                 progress=not args.quiet)  # fmt: skip
+    prepare_many(
+        requests, PipelineParams(collision=request.settings.collision), jobs=args.jobs, progress=not args.quiet
+    )
 
 
 def _add_eval_parser(sub: argparse._SubParsersAction) -> None:
     ev = sub.add_parser("eval", help="evaluate a method's training runs and write a leaderboard result JSON")
-    ev.add_argument("--policy", action="append", required=True, metavar="SPEC",
-                    help="one per training run (repeat): random | zero | module:factory | runs/x/model.zip (with "
-                    "its policy card) | sb3:ALGO:path")  # fmt: skip
-    ev.add_argument("--task", choices=list(TASKS), help=f"task family (default: the policy card's, else "
-                    f"{DEFAULT_TASK}); a card that states its task is evaluated on that task only")  # fmt: skip
+    ev.add_argument(
+        "--policy",
+        action="append",
+        required=True,
+        metavar="SPEC",
+        help="one per training run (repeat): random | zero | module:factory | runs/x/model.zip (with "
+        "its policy card) | sb3:ALGO:path",
+    )
+    ev.add_argument(
+        "--task",
+        choices=list(TASKS),
+        help=f"task family (default: the policy card's, else "
+        f"{DEFAULT_TASK}); a card that states its task is evaluated on that task only",
+    )
     _add_selection(ev, default_split="test", collision=None)
-    ev.add_argument("--track", choices=list(TRACKS), default=None,
-                    help="leaderboard track: its episodes, steps and env settings are the defaults, and the runs' "
-                    "declared training must fit its rules (default: the track whose env settings the evaluation "
-                    f"uses, e.g. hull for a convex-hull policy card, else {DEFAULT_TRACK})")  # fmt: skip
+    ev.add_argument(
+        "--track",
+        choices=list(TRACKS),
+        default=None,
+        help="leaderboard track: its episodes, steps and env settings are the defaults, and the runs' "
+        "declared training must fit its rules (default: the track whose env settings the evaluation "
+        f"uses, e.g. hull for a convex-hull policy card, else {DEFAULT_TRACK})",
+    )
     ev.add_argument("--episodes", type=positive_int, help=f"episodes per object and run (protocol: {DEFAULT_EPISODES})")
     ev.add_argument("--max-steps", type=positive_int, help=f"steps per episode (protocol: {DEFAULT_MAX_STEPS})")
-    ev.add_argument("--observation", choices=OBSERVATIONS,
-                    help="the policy's observation (default: its policy card, else state)")  # fmt: skip
+    ev.add_argument(
+        "--observation", choices=OBSERVATIONS, help="the policy's observation (default: its policy card, else state)"
+    )
     ev.add_argument("--num-points", type=points_int, help="points per cloud (default: the card's, else 128)")
-    ev.add_argument("--jobs", type=positive_int, default=1, help="parallel worker processes (results do not "
-                    "depend on it); policies always run in worker processes")  # fmt: skip
-    ev.add_argument("--trust-policy-code", action="store_true", help="allow policy files whose loading runs code "
-                    "from them (a Stable-Baselines3 zip, vecnormalize.pkl, a card loader that is not weights-only); "
-                    "off, only weights-only checkpoints and the built-ins load")  # fmt: skip
-    ev.add_argument("--step-timeout", type=seconds, default=DEFAULT_STEP_TIMEOUT, metavar="SECONDS",
-                    help=f"longest one policy call may take (default {DEFAULT_STEP_TIMEOUT:g} s; model loading "
-                    f"gets {LOAD_TIMEOUT_FACTOR:g} times it)")  # fmt: skip
-    ev.add_argument("--out", required=True, help="result JSON path (progress is kept beside it; a re-run resumes); "
-                    "- writes it to stdout (no resume)")  # fmt: skip
+    ev.add_argument(
+        "--jobs",
+        type=positive_int,
+        default=1,
+        help="parallel worker processes (results do not depend on it); policies always run in worker processes",
+    )
+    ev.add_argument(
+        "--trust-policy-code",
+        action="store_true",
+        help="allow policy files whose loading runs code "
+        "from them (a Stable-Baselines3 zip, vecnormalize.pkl, a card loader that is not weights-only); "
+        "off, only weights-only checkpoints and the built-ins load",
+    )
+    ev.add_argument(
+        "--step-timeout",
+        type=seconds,
+        default=DEFAULT_STEP_TIMEOUT,
+        metavar="SECONDS",
+        help=f"longest one policy call may take (default {DEFAULT_STEP_TIMEOUT:g} s; model loading "
+        f"gets {LOAD_TIMEOUT_FACTOR:g} times it)",
+    )
+    ev.add_argument(
+        "--out",
+        required=True,
+        help="result JSON path (progress is kept beside it; a re-run resumes); - writes it to stdout (no resume)",
+    )
     ev.add_argument("--method-name", help="name on the leaderboard (default: the policy card's, else the spec)")
     ev.add_argument("--algorithm", help="algorithm label (default: the policy card's, else the spec)")
-    ev.add_argument("--training-objects", help="none | train | test | all | lite | comma-separated object names "
-                    "(default: the policy cards')")  # fmt: skip
-    ev.add_argument("--training-env-steps", type=nonnegative_int, help="declared training env steps per run "
-                    "(default: the policy cards', else 0)")  # fmt: skip
+    ev.add_argument(
+        "--training-objects",
+        help="none | train | test | all | lite | comma-separated object names (default: the policy cards')",
+    )
+    ev.add_argument(
+        "--training-env-steps",
+        type=nonnegative_int,
+        help="declared training env steps per run (default: the policy cards', else 0)",
+    )
     ev.add_argument("--hyperparameters", help="JSON object of the method's hyperparameters (default: the card's)")
     ev.add_argument("--compute-notes", help="free text on the compute used (one line, <= 500 characters)")
     ev.add_argument("--command-line", help=argparse.SUPPRESS)
-    ev.add_argument("--quiet", action="store_true",
-                    help="no progress (a bar on a terminal, else a line per finished run x object)")
+    ev.add_argument(
+        "--quiet", action="store_true", help="no progress (a bar on a terminal, else a line per finished run x object)"
+    )
     ev.set_defaults(func=_cmd_eval)
-    ev.epilog = ("Ranked leaderboard entries use their track's settings: "
-                 + "; ".join(f"{name} {dict(spec.env_kwargs)}" for name, spec in TRACKS.items()) + ".")  # fmt: skip
+    ev.epilog = (
+        "Ranked leaderboard entries use their track's settings: "
+        + "; ".join(f"{name} {dict(spec.env_kwargs)}" for name, spec in TRACKS.items())
+        + "."
+    )
 
 
 # ------------------------------------------------------------------------------------- leaderboard
@@ -344,8 +408,10 @@ def _cmd_leaderboard_verify(args: argparse.Namespace) -> int:
         mismatches = rescore(doc, repository, objects)
         failed += bool(mismatches)
         what = f"{len(doc['runs'])} run(s) x {', '.join(objects)}"
-        print(f"{path}: " + (f"MISMATCH on {what}: {'; '.join(mismatches)}" if mismatches else
-                             f"verified: re-scored {what} exactly"))  # fmt: skip
+        print(
+            f"{path}: "
+            + (f"MISMATCH on {what}: {'; '.join(mismatches)}" if mismatches else f"verified: re-scored {what} exactly")
+        )
     return 1 if failed else 0
 
 
@@ -413,10 +479,14 @@ def _add_leaderboard_parser(sub: argparse._SubParsersAction) -> None:
     sbm.add_argument("file")
     sbm.add_argument("--root", default="leaderboard", help=root_help)
     sbm.set_defaults(func=_cmd_leaderboard_submit)
-    ver = lb.add_parser("verify", help="re-score entries from their committed checkpoints, as CI does (exit 1 on "
-                        "any mismatch or unverifiable entry)")  # fmt: skip
-    ver.add_argument("files", nargs="+", help="result files (entries) whose runs' policies resolve under the root's "
-                     "repository")  # fmt: skip
+    ver = lb.add_parser(
+        "verify",
+        help="re-score entries from their committed checkpoints, as CI does (exit 1 on "
+        "any mismatch or unverifiable entry)",
+    )
+    ver.add_argument(
+        "files", nargs="+", help="result files (entries) whose runs' policies resolve under the root's repository"
+    )
     ver.add_argument("--root", default="leaderboard", help=root_help)
     ver.set_defaults(func=_cmd_leaderboard_verify)
     bld = lb.add_parser("build", help="render the leaderboard tables, one per task and track (Markdown)")
@@ -447,8 +517,9 @@ def _add_plugins(sub: argparse._SubParsersAction) -> set[str]:
         try:
             ep.load()(sub)
         except ImportError:
-            stub = sub.add_parser(ep.name, help=f"(needs the training extra: pip install \"dexbench[{ep.name}]\")",
-                                  add_help=False)  # fmt: skip
+            stub = sub.add_parser(
+                ep.name, help=f'(needs the training extra: pip install "dexbench[{ep.name}]")', add_help=False
+            )
             stub.add_argument("rest", nargs=argparse.REMAINDER)
             stub.set_defaults(func=_missing_extra, plugin=ep.name)
             stubs.add(ep.name)

@@ -71,9 +71,15 @@ def _check_euler(geom_euler: Any) -> tuple[float, float, float]:
 
 def _spec(name: str, mesh_path: Path, geom_euler: tuple[float, float, float]) -> ObjectSpec:
     return ObjectSpec(
-        name=name, split="custom", dataset="custom", mesh=None, mesh_scale=(1.0, 1.0, 1.0),
-        geom_euler=geom_euler, density=567.0, local_path=str(mesh_path),
-    )  # fmt: skip
+        name=name,
+        split="custom",
+        dataset="custom",
+        mesh=None,
+        mesh_scale=(1.0, 1.0, 1.0),
+        geom_euler=geom_euler,
+        density=567.0,
+        local_path=str(mesh_path),
+    )
 
 
 def _read_registry(path: Path) -> dict[str, Any]:
@@ -119,8 +125,9 @@ def _check_size(source: Path) -> None:
 
     size = source.stat().st_size
     if size > MAX_LOCAL_BYTES:
-        raise InvalidMeshError(f"custom mesh {source} is {size:,} bytes, over the {MAX_LOCAL_BYTES:,}-byte limit; "
-                               "simplify the mesh first")  # fmt: skip
+        raise InvalidMeshError(
+            f"custom mesh {source} is {size:,} bytes, over the {MAX_LOCAL_BYTES:,}-byte limit; simplify the mesh first"
+        )
 
 
 def _persist(name: str, source: Path, euler: tuple[float, float, float], root: Path, replace: bool) -> Path:
@@ -194,8 +201,10 @@ def register_object(
 
 def _exists(name: str, entry: Any) -> str:
     mesh = entry.get("mesh") if isinstance(entry, dict) else None
-    return (f"custom object {name!r} already exists (mesh {mesh}); pick another name, or replace it with "
-            "`dexbench assets add --replace`")  # fmt: skip
+    return (
+        f"custom object {name!r} already exists (mesh {mesh}); pick another name, or replace it with "
+        "`dexbench assets add --replace`"
+    )
 
 
 #: Registry warnings already shown by this process (each is shown once).

@@ -305,8 +305,9 @@ def load_geometry(name: str, collision: CollisionMode = "coacd", dynamics: Dynam
         cached = _GEOMETRIES.get(key)
         if cached is None:
             asset = prepare(object_spec.mesh_request(), dynamics.pipeline_params(collision))
-            cached = _GEOMETRIES[key] = _from_asset(asset, object_spec.name, object_spec.geom_euler, collision,
-                                                    object_spec.density, dynamics.mass_rule)  # fmt: skip
+            cached = _GEOMETRIES[key] = _from_asset(
+                asset, object_spec.name, object_spec.geom_euler, collision, object_spec.density, dynamics.mass_rule
+            )
         return cached
 
 
@@ -330,12 +331,22 @@ def prepare_geometries(names: Sequence[str], collision: CollisionMode = "coacd",
     missing = [r for r in requests if cached_asset(r, params) is None]
     if len(missing) >= 2:
         split = next((k for k, v in SPLITS.items() if sorted(v) == sorted(names)), None)
-        which = f"--split {split}" if split else "--objects " + " ".join(r.name for r in missing[:3]) + (
-            " ..." if len(missing) > 3 else "")  # fmt: skip
-        ahead = (f"; ahead of time, on every core: dexbench assets prepare {which} --collision {collision} --jobs N"
-                 if dynamics == CURRENT else "")  # fmt: skip
-        print(f"dexbench: {len(missing)} of {len(names)} objects have no prepared {collision} geometry yet; "
-              f"preparing them now{ahead}", file=sys.stderr, flush=True)  # fmt: skip
+        which = (
+            f"--split {split}"
+            if split
+            else "--objects " + " ".join(r.name for r in missing[:3]) + (" ..." if len(missing) > 3 else "")
+        )
+        ahead = (
+            f"; ahead of time, on every core: dexbench assets prepare {which} --collision {collision} --jobs N"
+            if dynamics == CURRENT
+            else ""
+        )
+        print(
+            f"dexbench: {len(missing)} of {len(names)} objects have no prepared {collision} geometry yet; "
+            f"preparing them now{ahead}",
+            file=sys.stderr,
+            flush=True,
+        )
         prepare_many(missing, params, jobs=1, progress=sys.stderr.isatty())  # off a terminal, the line says it
     return len(missing) if len(missing) >= 2 else 0
 

@@ -18,23 +18,55 @@ TEMPLATE_OBJECT_BODIES = ("object", "target")
 
 #: Hand joints in qpos order: 24 (20 actuated + 4 coupled distal joints FF/MF/RF/LF J0).
 JOINTS = (
-    "robot0:WRJ1", "robot0:WRJ0",
-    "robot0:FFJ3", "robot0:FFJ2", "robot0:FFJ1", "robot0:FFJ0",
-    "robot0:MFJ3", "robot0:MFJ2", "robot0:MFJ1", "robot0:MFJ0",
-    "robot0:RFJ3", "robot0:RFJ2", "robot0:RFJ1", "robot0:RFJ0",
-    "robot0:LFJ4", "robot0:LFJ3", "robot0:LFJ2", "robot0:LFJ1", "robot0:LFJ0",
-    "robot0:THJ4", "robot0:THJ3", "robot0:THJ2", "robot0:THJ1", "robot0:THJ0",
-)  # fmt: skip
+    "robot0:WRJ1",
+    "robot0:WRJ0",
+    "robot0:FFJ3",
+    "robot0:FFJ2",
+    "robot0:FFJ1",
+    "robot0:FFJ0",
+    "robot0:MFJ3",
+    "robot0:MFJ2",
+    "robot0:MFJ1",
+    "robot0:MFJ0",
+    "robot0:RFJ3",
+    "robot0:RFJ2",
+    "robot0:RFJ1",
+    "robot0:RFJ0",
+    "robot0:LFJ4",
+    "robot0:LFJ3",
+    "robot0:LFJ2",
+    "robot0:LFJ1",
+    "robot0:LFJ0",
+    "robot0:THJ4",
+    "robot0:THJ3",
+    "robot0:THJ2",
+    "robot0:THJ1",
+    "robot0:THJ0",
+)
 
 #: The 20 position actuators, in ctrl order (the action's order).
 ACTUATORS = (
-    "robot0:A_WRJ1", "robot0:A_WRJ0",
-    "robot0:A_FFJ3", "robot0:A_FFJ2", "robot0:A_FFJ1",
-    "robot0:A_MFJ3", "robot0:A_MFJ2", "robot0:A_MFJ1",
-    "robot0:A_RFJ3", "robot0:A_RFJ2", "robot0:A_RFJ1",
-    "robot0:A_LFJ4", "robot0:A_LFJ3", "robot0:A_LFJ2", "robot0:A_LFJ1",
-    "robot0:A_THJ4", "robot0:A_THJ3", "robot0:A_THJ2", "robot0:A_THJ1", "robot0:A_THJ0",
-)  # fmt: skip
+    "robot0:A_WRJ1",
+    "robot0:A_WRJ0",
+    "robot0:A_FFJ3",
+    "robot0:A_FFJ2",
+    "robot0:A_FFJ1",
+    "robot0:A_MFJ3",
+    "robot0:A_MFJ2",
+    "robot0:A_MFJ1",
+    "robot0:A_RFJ3",
+    "robot0:A_RFJ2",
+    "robot0:A_RFJ1",
+    "robot0:A_LFJ4",
+    "robot0:A_LFJ3",
+    "robot0:A_LFJ2",
+    "robot0:A_LFJ1",
+    "robot0:A_THJ4",
+    "robot0:A_THJ3",
+    "robot0:A_THJ2",
+    "robot0:A_THJ1",
+    "robot0:A_THJ0",
+)
 
 #: Nominal object position above the palm (x, y) in the world frame, as in gymnasium-robotics' scene.
 OBJECT_XY = (1.0, 0.87)

@@ -62,11 +62,16 @@ def _register(entry_point: str, spec: TaskSpec, label: str, kwargs: dict, past: 
         current = version == spec.version
         fixed = {**kwargs, **({} if current else {"version": version})}
         gym.register(
-            id=env, entry_point=entry_point, vector_entry_point=VECTOR_ENTRY_POINT if current else None,
+            id=env,
+            entry_point=entry_point,
+            vector_entry_point=VECTOR_ENTRY_POINT if current else None,
             max_episode_steps=spec.max_episode_steps,
-            kwargs={"task": spec.name, **fixed,
-                    "_registered": {"id": env, "task": spec.name, "version": version, **kwargs}},
-        )  # fmt: skip
+            kwargs={
+                "task": spec.name,
+                **fixed,
+                "_registered": {"id": env, "task": spec.name, "version": version, **kwargs},
+            },
+        )
     return ids
 
 
@@ -76,8 +81,11 @@ def register_object_envs(object_name: str, past: bool = False) -> list[str]:
     ``past``: also every makeable past version (the benchmark objects' released ids; a custom object has only
     the current version's).
     """
-    return [i for spec in TASKS.values() for i in _register(ENTRY_POINT, spec, object_name,
-                                                            {"object_name": object_name}, past)]  # fmt: skip
+    return [
+        i
+        for spec in TASKS.values()
+        for i in _register(ENTRY_POINT, spec, object_name, {"object_name": object_name}, past)
+    ]
 
 
 def register_all() -> list[str]:

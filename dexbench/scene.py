@@ -61,14 +61,29 @@ def _add_object_body(mjspec: mujoco.MjSpec, obj: ObjectGeometry, hull_names: lis
     body.iquat = iquat
     body.inertia = moments
     body.add_geom(
-        name="object:visual", type=mujoco.mjtGeom.mjGEOM_MESH, meshname="object:visual", pos=geom_pos, quat=geom_quat,
-        contype=0, conaffinity=0, group=1, density=0, rgba=list(OBJECT_RGBA),
-    )  # fmt: skip
+        name="object:visual",
+        type=mujoco.mjtGeom.mjGEOM_MESH,
+        meshname="object:visual",
+        pos=geom_pos,
+        quat=geom_quat,
+        contype=0,
+        conaffinity=0,
+        group=1,
+        density=0,
+        rgba=list(OBJECT_RGBA),
+    )
     for name in hull_names:
         body.add_geom(
-            name=name, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=name, pos=geom_pos, quat=geom_quat,
-            condim=4, group=3, density=0, rgba=[0.4, 0.4, 0.9, 0.3],
-        )  # fmt: skip
+            name=name,
+            type=mujoco.mjtGeom.mjGEOM_MESH,
+            meshname=name,
+            pos=geom_pos,
+            quat=geom_quat,
+            condim=4,
+            group=3,
+            density=0,
+            rgba=[0.4, 0.4, 0.9, 0.3],
+        )
     body.add_site(name="object:center", size=[0.005, 0.005, 0.005], rgba=[1, 0, 0, 0])
 
 
@@ -76,10 +91,17 @@ def _add_goal_marker(mjspec: mujoco.MjSpec, obj: ObjectGeometry) -> None:
     marker_pos = np.asarray(PLACEHOLDER_POS) + np.asarray(hand.GOAL_MARKER_OFFSET)
     target = mjspec.worldbody.add_body(name=TARGET_BODY, pos=marker_pos, mocap=True)
     target.add_geom(
-        name="target:visual", type=mujoco.mjtGeom.mjGEOM_MESH, meshname="object:visual",
-        pos=obj.mesh_to_body(np.zeros(3)), quat=obj.geom_quat(),
-        contype=0, conaffinity=0, group=2, density=0, rgba=list(TARGET_RGBA),
-    )  # fmt: skip
+        name="target:visual",
+        type=mujoco.mjtGeom.mjGEOM_MESH,
+        meshname="object:visual",
+        pos=obj.mesh_to_body(np.zeros(3)),
+        quat=obj.geom_quat(),
+        contype=0,
+        conaffinity=0,
+        group=2,
+        density=0,
+        rgba=list(TARGET_RGBA),
+    )
 
 
 def build_mjspec(obj: ObjectGeometry) -> mujoco.MjSpec:

@@ -21,9 +21,16 @@ from dexbench.objects import ObjectSpec, get_object
 from dexbench.tasks.base import ACTION_DIM, SpawnFrame
 
 __all__ = [
-    "COLLISION_MODES", "ObjectIndices", "ObjectModel", "ObjectSim", "StateSlices", "clear_cache", "object_model",
-    "object_sim", "state_slices",
-]  # fmt: skip
+    "COLLISION_MODES",
+    "ObjectIndices",
+    "ObjectModel",
+    "ObjectSim",
+    "StateSlices",
+    "clear_cache",
+    "object_model",
+    "object_sim",
+    "state_slices",
+]
 
 
 @dataclass(frozen=True)
@@ -171,18 +178,25 @@ def _derive_sim(obj: ObjectModel, spawn_clearance: float) -> ObjectSim:
     slices = state_slices(m)
     body = m.body(scene.OBJECT_BODY).id
     indices = ObjectIndices(
-        qpos=slices.object_qpos, body=body, geoms=np.flatnonzero(m.geom_bodyid == body),
+        qpos=slices.object_qpos,
+        body=body,
+        geoms=np.flatnonzero(m.geom_bodyid == body),
         mocap=int(m.body_mocapid[m.body(scene.TARGET_BODY).id]),
-    )  # fmt: skip
+    )
     geometry = obj.geometry
     lo_b, hi_b = np.asarray(geometry.bounds[0]), np.asarray(geometry.bounds[1])
     box = np.array([[x, y, z] for x in (lo_b[0], hi_b[0]) for y in (lo_b[1], hi_b[1]) for z in (lo_b[2], hi_b[2])])
     spawn = SpawnFrame(geometry.spawn_position(spawn_clearance), geometry.mesh_to_body(box))
     return ObjectSim(
-        name=obj.object_spec.name, object_model=obj, slices=slices, indices=indices, ctrl_center=(hi + lo) / 2.0,
-        ctrl_half=(hi - lo) / 2.0, spawn=spawn,
+        name=obj.object_spec.name,
+        object_model=obj,
+        slices=slices,
+        indices=indices,
+        ctrl_center=(hi + lo) / 2.0,
+        ctrl_half=(hi - lo) / 2.0,
+        spawn=spawn,
         marker_pos=np.asarray(spawn.position) + np.asarray(hand.GOAL_MARKER_OFFSET),
-    )  # fmt: skip
+    )
 
 
 def object_sim(name: str, collision: CollisionMode, spawn_clearance: float, dynamics: Dynamics = CURRENT) -> ObjectSim:

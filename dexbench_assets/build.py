@@ -40,9 +40,14 @@ def _process(request: MeshRequest, params: PipelineParams, src: SourceFile) -> t
     suffix = pathlib.PurePosixPath(origin).suffix.lstrip(".") or "stl"
     start = time.perf_counter()
     res = process_mesh(
-        src.data, src.location, params, mesh_scale=request.mesh_scale, apply_fit_rule=request.apply_fit_rule,
-        density=request.density, file_type=suffix,
-    )  # fmt: skip
+        src.data,
+        src.location,
+        params,
+        mesh_scale=request.mesh_scale,
+        apply_fit_rule=request.apply_fit_rule,
+        density=request.density,
+        file_type=suffix,
+    )
     if request.local_path is not None and not res.repair["watertight"]:
         warnings.warn(
             f"mesh file {src.location} is not watertight: its mass is MuJoCo's legacy volume of its triangles "
@@ -101,9 +106,15 @@ def _geometry_fields(res: ProcessResult, collision: list[str]) -> dict[str, Any]
 
 
 def entry_metadata(
-    request: MeshRequest, params: PipelineParams, src: SourceFile, payload: dict[str, Any], key: str,
-    res: ProcessResult, collision: list[str], timings: dict[str, float],
-) -> dict[str, Any]:  # fmt: skip
+    request: MeshRequest,
+    params: PipelineParams,
+    src: SourceFile,
+    payload: dict[str, Any],
+    key: str,
+    res: ProcessResult,
+    collision: list[str],
+    timings: dict[str, float],
+) -> dict[str, Any]:
     """The ``metadata.json`` document of an entry (schema: :data:`dexbench_assets.metadata.METADATA_FIELDS`)."""
     return {
         "format": ENTRY_FORMAT,
@@ -141,9 +152,13 @@ def write_checksums(tmp: pathlib.Path, names: list[str]) -> None:
 
 
 def build_entry(
-    request: MeshRequest, params: PipelineParams, src: SourceFile, payload: dict[str, Any], key: str,
+    request: MeshRequest,
+    params: PipelineParams,
+    src: SourceFile,
+    payload: dict[str, Any],
+    key: str,
     root: pathlib.Path,
-) -> pathlib.Path:  # fmt: skip
+) -> pathlib.Path:
     """Process ``src`` and write a complete entry into a fresh temp folder under ``root``; return that folder."""
     start = time.perf_counter()
     res, process_s = _process(request, params, src)

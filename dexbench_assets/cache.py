@@ -108,9 +108,12 @@ def _make_room(final: pathlib.Path, state: str, reason: str) -> None:
 
 
 def _build_locked(
-    request: MeshRequest, params: PipelineParams, resolved: tuple[dict[str, Any], str, SourceFile | None],
-    root: pathlib.Path, progress: bool,
-) -> PreparedAsset:  # fmt: skip
+    request: MeshRequest,
+    params: PipelineParams,
+    resolved: tuple[dict[str, Any], str, SourceFile | None],
+    root: pathlib.Path,
+    progress: bool,
+) -> PreparedAsset:
     payload, key, source = resolved
     final = root / f"{request.name}-{key}"
     state, asset, reason = check_entry(final, request.name, key)

@@ -164,8 +164,11 @@ def _run_pool(
     env[ENV_SOURCE] = asset_source()
     workers = min(jobs, len(todo))
     pool = cf.ProcessPoolExecutor(
-        max_workers=workers, mp_context=_mp_context(), initializer=_worker_init, initargs=(os.getpid(), env),
-    )  # fmt: skip
+        max_workers=workers,
+        mp_context=_mp_context(),
+        initializer=_worker_init,
+        initargs=(os.getpid(), env),
+    )
     queue = list(todo)
     running: dict[cf.Future, int] = {}
 
@@ -217,9 +220,15 @@ def prepare_many(
             out[i] = asset
     todo = [i for i in range(len(requests)) if i not in out]
     bar = tqdm(
-        total=len(requests), initial=len(requests) - len(todo), desc="dexbench: preparing objects", unit="obj",
-        disable=not progress or not todo, file=sys.stderr, mininterval=0, bar_format=BAR_FORMAT,
-    )  # fmt: skip
+        total=len(requests),
+        initial=len(requests) - len(todo),
+        desc="dexbench: preparing objects",
+        unit="obj",
+        disable=not progress or not todo,
+        file=sys.stderr,
+        mininterval=0,
+        bar_format=BAR_FORMAT,
+    )
     serial = jobs <= 1 or len(todo) <= 1
     show = PrepareProgress(bar, len(todo), 1 if serial else min(jobs, len(todo)))
     try:

@@ -176,8 +176,9 @@ def coacd_timeout() -> float | None:
     try:
         value = float(raw)
     except ValueError:
-        raise InvalidMeshError(f"{ENV_COACD_TIMEOUT}={raw!r}: give the seconds one CoACD run may take, or 0 for no "
-                               "limit") from None  # fmt: skip
+        raise InvalidMeshError(
+            f"{ENV_COACD_TIMEOUT}={raw!r}: give the seconds one CoACD run may take, or 0 for no limit"
+        ) from None
     if not math.isfinite(value) or value < 0:
         raise InvalidMeshError(f"{ENV_COACD_TIMEOUT}={raw!r}: give a non-negative number of seconds (0: no limit)")
     return value or None
@@ -204,16 +205,20 @@ def coacd_pieces(mesh: trimesh.Trimesh, params: Any, label: str = "mesh") -> lis
         folder = Path(tmp)
         np.savez(folder / "mesh.npz", vertices=vertices, faces=faces)
         (folder / "params.json").write_text(json.dumps(dataclasses.asdict(params)))
-        code = ("import sys; from dexbench_assets.processing import _coacd_child; _coacd_child(sys.argv[1])")
-        env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(__file__).resolve().parents[1]),
-                                                             os.environ.get("PYTHONPATH", "")])}  # fmt: skip
+        code = "import sys; from dexbench_assets.processing import _coacd_child; _coacd_child(sys.argv[1])"
+        env = {
+            **os.environ,
+            "PYTHONPATH": os.pathsep.join([str(Path(__file__).resolve().parents[1]), os.environ.get("PYTHONPATH", "")]),
+        }
         try:
-            done = subprocess.run([sys.executable, "-c", code, tmp], capture_output=True, text=True, env=env,
-                                  timeout=limit, check=False)  # fmt: skip
+            done = subprocess.run(
+                [sys.executable, "-c", code, tmp], capture_output=True, text=True, env=env, timeout=limit, check=False
+            )
         except subprocess.TimeoutExpired:
-            raise InvalidMeshError(f"CoACD on {label} ran past its time limit of {limit:g} s; raise "
-                                   f"{ENV_COACD_TIMEOUT} (seconds, 0: none) or use collision='convex_hull'"
-                                   ) from None  # fmt: skip
+            raise InvalidMeshError(
+                f"CoACD on {label} ran past its time limit of {limit:g} s; raise "
+                f"{ENV_COACD_TIMEOUT} (seconds, 0: none) or use collision='convex_hull'"
+            ) from None
         if done.returncode != 0:
             last = (done.stderr.strip().splitlines() or [f"exit status {done.returncode}"])[-1]
             raise InvalidMeshError(f"CoACD on {label} failed: {last}")
@@ -317,7 +322,12 @@ def process_mesh(
     compiled = compile_mesh(binary_stl(raw), scale * factor, density, label)
     hulls, seconds = collision_hulls(mesh, params, label)
     return ProcessResult(
-        visual=mesh, hulls=hulls, compiled=compiled, fit_scale=factor, coacd_seconds=seconds, repair=info,
+        visual=mesh,
+        hulls=hulls,
+        compiled=compiled,
+        fit_scale=factor,
+        coacd_seconds=seconds,
+        repair=info,
         pieces_mass=pieces_mass_properties(hulls, density),
     )
 

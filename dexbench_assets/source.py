@@ -45,8 +45,10 @@ def asset_source() -> str:
     """
     value = os.environ.get(ENV_SOURCE, "").strip()
     if value and (not value.isprintable() or len(value) > 4096):
-        raise MissingSourceError(f"{ENV_SOURCE} holds control characters or is over 4096 characters; set it to "
-                                 "a folder, a file:// URL or an http(s) base URL")  # fmt: skip
+        raise MissingSourceError(
+            f"{ENV_SOURCE} holds control characters or is over 4096 characters; set it to "
+            "a folder, a file:// URL or an http(s) base URL"
+        )
     if value:
         _split(value)
     return value or DEFAULT_BASE_URL
@@ -58,8 +60,10 @@ def _split(source: str) -> urllib.parse.SplitResult:
         parts = urllib.parse.urlsplit(source)
         parts.port  # noqa: B018 - raises ValueError for a bad port
     except ValueError as err:
-        raise MissingSourceError(f"{ENV_SOURCE}={source[:200]!r} is not a valid folder or URL ({err}); set it to "
-                                 "a folder, a file:// URL or an http(s) base URL") from None  # fmt: skip
+        raise MissingSourceError(
+            f"{ENV_SOURCE}={source[:200]!r} is not a valid folder or URL ({err}); set it to "
+            "a folder, a file:// URL or an http(s) base URL"
+        ) from None
     return parts
 
 
@@ -188,8 +192,10 @@ def _read_local(path: pathlib.Path, what: str) -> bytes:
     try:
         size = path.stat().st_size
         if size > MAX_LOCAL_BYTES:
-            raise MissingSourceError(f"{what} {path} is {size:,} bytes, over the {MAX_LOCAL_BYTES:,}-byte limit of "
-                                     "a mesh file; simplify the mesh first")  # fmt: skip
+            raise MissingSourceError(
+                f"{what} {path} is {size:,} bytes, over the {MAX_LOCAL_BYTES:,}-byte limit of "
+                "a mesh file; simplify the mesh first"
+            )
         return path.read_bytes()
     except OSError as exc:
         raise MissingSourceError(f"cannot read {what} at {path}: {exc}") from exc

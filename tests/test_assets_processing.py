@@ -211,8 +211,11 @@ def test_coacd_runs_under_a_time_limit(monkeypatch):
     assert len(child) == len(inline) and all(np.array_equal(a, b) for a, b in zip(child, inline, strict=True))
     monkeypatch.setenv("DEXBENCH_COACD_TIMEOUT", "0.05")
     start = time.perf_counter()
-    with pytest.raises(InvalidMeshError, match=r"CoACD on annulus ran past its time limit of 0.05 s; raise "
-                                               r"DEXBENCH_COACD_TIMEOUT"):  # fmt: skip
+    with pytest.raises(
+        InvalidMeshError,
+        match=r"CoACD on annulus ran past its time limit of 0.05 s; raise "
+        r"DEXBENCH_COACD_TIMEOUT",
+    ):
         coacd_pieces(mesh, params, "annulus")
     assert time.perf_counter() - start < 10
     for bad in ("soon", "-1", "nan"):

@@ -77,8 +77,9 @@ def test_verify_removes_only_its_own_corrupt_entries(asset_env: Path) -> None:
     payload = {"pipeline_version": 1, "params": {"collision": "coacd"}}  # a pre-marker (v1) entry of ours
     v1 = asset_env / f"mug-{key_of(payload)}"
     v1.mkdir()
-    (v1 / "metadata.json").write_text(json.dumps({"pipeline_version": 1, "name": "mug", "key": key_of(payload),
-                                                  "key_payload": payload}))  # fmt: skip
+    (v1 / "metadata.json").write_text(
+        json.dumps({"pipeline_version": 1, "name": "mug", "key": key_of(payload), "key_payload": payload})
+    )
     problems = da.verify_cache()
     assert any(str(v1) in p and "pipeline version 1" in p and "kept" in p for p in problems) and v1.exists()
     assert any(str(bad.directory) in p and "(removed)" in p for p in problems)
@@ -430,7 +431,11 @@ def test_workers_exit_when_parent_is_killed(asset_env: Path, kill_signal: int) -
 def test_workers_in_coacd_exit_when_parent_is_killed(asset_env: Path) -> None:
     """The `assets prepare --jobs 2` case: workers inside CoACD (holding the GIL) die with a SIGKILLed parent."""
     code = _PREPARE_MANY.format(names=("mug", "scissors"), collision="coacd")  # CoACD: >= 7 s CPU each
-    env = {**os.environ, "DEXBENCH_HOME": str(asset_env), "DEXBENCH_ASSET_SOURCE": str(SHARED_MESHES),
-           "PYTHONPATH": str(REPO)}  # fmt: skip
+    env = {
+        **os.environ,
+        "DEXBENCH_HOME": str(asset_env),
+        "DEXBENCH_ASSET_SOURCE": str(SHARED_MESHES),
+        "PYTHONPATH": str(REPO),
+    }
     _kill_and_check(code, env, signal.SIGKILL, settle_s=2.0)
     assert not list(asset_env.glob("mug-*")) and not list(asset_env.glob("scissors-*"))  # killed, not finished

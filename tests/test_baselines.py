@@ -39,6 +39,7 @@ def _one_thread():
     yield
     th.set_num_threads(threads)
 
+
 # ------------------------------------------------------------------------ the `paper` preset vs the original
 # Each row: TrainConfig field, the original's value, where it is (geometry-dex at the pinned commit).
 PAPER_TABLE = [
@@ -65,12 +66,24 @@ PAPER_TABLE = [
     ("num_points", 128, "arguments_ddpg.py:83-84"),
     ("collision", "convex_hull", "dex_envs/assets/hand/manipulate_mug.xml:18, 27 (one type='mesh' geom: its hull)"),
     ("original_replay", True, "ddpg_agent.py:136-138 + replay_buffer.py:45-52 (each episode in T + 1 slots)"),
-    ("normalizer_prior", True, "rl_modules/normalizer.py:22-25 (total_count starts at 1, mean 0 and std 1 until "
-     "the first recompute_stats), :65-77"),
-    ("clouds", "original", "wrappers.py:41-55 (mesh_vert / mesh_normal drawn uniformly), :27-33 (each cloud "
-     "normalised on its own), :13 (every env's RandomState(args.seed))"),
-    ("goal_pose", "fixed", "wrappers.py:54-57 (the target geom's xmat), which only gym's render posed: "
-     "gym 0.17.3 robot_env.py:93-94 and hand/manipulate.py:247-256 (_render_callback); reset restores it"),
+    (
+        "normalizer_prior",
+        True,
+        "rl_modules/normalizer.py:22-25 (total_count starts at 1, mean 0 and std 1 until "
+        "the first recompute_stats), :65-77",
+    ),
+    (
+        "clouds",
+        "original",
+        "wrappers.py:41-55 (mesh_vert / mesh_normal drawn uniformly), :27-33 (each cloud "
+        "normalised on its own), :13 (every env's RandomState(args.seed))",
+    ),
+    (
+        "goal_pose",
+        "fixed",
+        "wrappers.py:54-57 (the target geom's xmat), which only gym's render posed: "
+        "gym 0.17.3 robot_env.py:93-94 and hand/manipulate.py:247-256 (_render_callback); reset restores it",
+    ),
 ]
 ENCODER_TABLE = [
     ("batch_size", 128, "arguments_pointnet.py:15-16"),
@@ -84,8 +97,12 @@ ENCODER_TABLE = [
     ("lr_gamma", 0.5, "train_pointnet.py:167"),
     ("scheduler_before_epoch", True, "train_pointnet.py:171-172 (scheduler.step() first in every epoch)"),
     ("balanced_classes", True, "train_pointnet.py:90 (target = index % num_classes), :141 (shuffle=True)"),
-    ("clouds", "original", "train_pointnet.py:62-73 (mesh_vert / mesh_normal drawn uniformly), :75-80, :109-110 "
-     "(each cloud normalised on its own)"),
+    (
+        "clouds",
+        "original",
+        "train_pointnet.py:62-73 (mesh_vert / mesh_normal drawn uniformly), :75-80, :109-110 "
+        "(each cloud normalised on its own)",
+    ),
 ]
 
 
@@ -126,8 +143,12 @@ def test_short_and_smoke_keep_the_scheme():
 def _synthetic_replay(n_objects=2, episodes=3, horizon=10, capacity=100):
     replay = EpisodeReplay(n_objects, horizon, {"obs": 2, "goal": 4, "action": 1}, capacity, seed=0)
     eps = n_objects * episodes
-    data = {"obs": np.zeros((eps, horizon + 1, 2), np.float32), "ag": np.zeros((eps, horizon + 1, 4), np.float32),
-            "g": np.full((eps, horizon, 4), -1.0, np.float32), "actions": np.zeros((eps, horizon, 1), np.float32)}
+    data = {
+        "obs": np.zeros((eps, horizon + 1, 2), np.float32),
+        "ag": np.zeros((eps, horizon + 1, 4), np.float32),
+        "g": np.full((eps, horizon, 4), -1.0, np.float32),
+        "actions": np.zeros((eps, horizon, 1), np.float32),
+    }
     objects = np.repeat(np.arange(n_objects), episodes)
     for e in range(eps):
         data["ag"][e, :, 0] = np.arange(horizon + 1)  # achieved goal encodes the step ...
@@ -177,15 +198,22 @@ HORIZON = 20  # short episodes keep the trainer tests CI-sized
 
 
 def _trainer(variant="oracle", objects=("cube",), **changes):
-    config = SMOKE.replace(num_envs=len(objects), rollouts_per_cycle=len(objects), batch_per_object=16,
-                           replay_ratio=5.0, hidden=(32, 32), **changes)  # fmt: skip
+    config = SMOKE.replace(
+        num_envs=len(objects),
+        rollouts_per_cycle=len(objects),
+        batch_per_object=16,
+        replay_ratio=5.0,
+        hidden=(32, 32),
+        **changes,
+    )
     th.manual_seed(0)
     cloud = make_settings(config.num_points)
     env = make_vec_env(variant, list(objects), config, seed=0, cloud=cloud, env_kwargs={"max_episode_steps": HORIZON})
     model = make_model(variant, env, config, seed=0, cloud=cloud)
     poser = CloudPoser(objects, cloud, config.collision, model.device) if variant == "geometry" else None
-    return CycleTrainer(model, env, list(objects), config, reward_function(objects, config.collision), 0, poser,
-                        horizon=HORIZON)  # fmt: skip
+    return CycleTrainer(
+        model, env, list(objects), config, reward_function(objects, config.collision), 0, poser, horizon=HORIZON
+    )
 
 
 @pytest.fixture(scope="module")
@@ -208,8 +236,9 @@ def test_one_polyak_update_per_cycle(trainer):
     before = [p.detach().clone() for p in trainer.model.actor_target.parameters()]
     trainer.learn()
     tau = 1 - trainer.config.polyak
-    for old, target, online in zip(before, trainer.model.actor_target.parameters(), trainer.model.actor.parameters(),
-                                   strict=True):  # fmt: skip
+    for old, target, online in zip(
+        before, trainer.model.actor_target.parameters(), trainer.model.actor.parameters(), strict=True
+    ):
         assert th.allclose(target, (1 - tau) * old + tau * online.detach(), atol=1e-6)
 
 
@@ -281,8 +310,9 @@ def test_normalizer_statistics_and_tensor_cache():
     assert out_np["other"] == 1 and np.abs(out_np["x"]).max() <= 5.0
     np.testing.assert_allclose(out_np["x"], out_th["x"].numpy(), atol=1e-5)
     norm.update({"x": data + 10})  # the cached device statistics follow the update
-    np.testing.assert_allclose(norm.normalize({"x": th.as_tensor(data[:5])})["x"].numpy(),
-                               norm.normalize({"x": data[:5]})["x"], atol=1e-5)  # fmt: skip
+    np.testing.assert_allclose(
+        norm.normalize({"x": th.as_tensor(data[:5])})["x"].numpy(), norm.normalize({"x": data[:5]})["x"], atol=1e-5
+    )
 
 
 def test_normalizer_prior_is_the_originals():
@@ -430,14 +460,17 @@ def _train_cli(argv):
     return args.func(args)
 
 
-@pytest.mark.parametrize("argv", [
-    ["train", "oracle", "--object", "cube", "--seed", "-1"],
-    ["train", "oracle", "--object", "cube", "--seed", "2.5"],
-    ["train", "oracle", "--object", "cube", "--total-env-steps", "-5"],
-    ["train", "oracle", "--object", "cube", "--total-env-steps", "0"],
-    ["train", "multitask", "--replay-ratio", "nan"],
-    ["train", "multitask", "--num-envs", "0"],
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["train", "oracle", "--object", "cube", "--seed", "-1"],
+        ["train", "oracle", "--object", "cube", "--seed", "2.5"],
+        ["train", "oracle", "--object", "cube", "--total-env-steps", "-5"],
+        ["train", "oracle", "--object", "cube", "--total-env-steps", "0"],
+        ["train", "multitask", "--replay-ratio", "nan"],
+        ["train", "multitask", "--num-envs", "0"],
+    ],
+)
 def test_bad_numbers_are_usage_errors(argv, capsys):
     with pytest.raises(SystemExit) as exit_info:
         _train_cli(argv)
@@ -445,14 +478,20 @@ def test_bad_numbers_are_usage_errors(argv, capsys):
     assert "Traceback" not in capsys.readouterr().err
 
 
-@pytest.mark.parametrize(("argv", "needle"), [
-    (["train", "geometry", "--objects", "cube", "--encoder", "missing.pt"], "missing.pt"),
-    (["train", "multitask", "--objects", "cube", "cube"], "twice"),
-    (["train", "oracle", "--object", "no_such_object"], "no_such_object"),
-    (["train", "multitask", "--objects", "cube", "dice", "--num-envs", "3"], "num_envs"),
-    (["train", "multitask", "--objects", "cube", "--num-envs", "100000000"], "at most 4,096"),
-    (["train", "geometry", "--objects", "cube", "--budget", "lite2", "--finetune", "--encoder", "x.pt"], "finetune"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["train", "geometry", "--objects", "cube", "--encoder", "missing.pt"], "missing.pt"),
+        (["train", "multitask", "--objects", "cube", "cube"], "twice"),
+        (["train", "oracle", "--object", "no_such_object"], "no_such_object"),
+        (["train", "multitask", "--objects", "cube", "dice", "--num-envs", "3"], "num_envs"),
+        (["train", "multitask", "--objects", "cube", "--num-envs", "100000000"], "at most 4,096"),
+        (
+            ["train", "geometry", "--objects", "cube", "--budget", "lite2", "--finetune", "--encoder", "x.pt"],
+            "finetune",
+        ),
+    ],
+)
 def test_bad_inputs_fail_before_any_work(argv, needle, tmp_path, capsys, monkeypatch):
     import baselines.train
 
@@ -481,37 +520,118 @@ def _eval(tmp_path, run):
     assert main(["eval", "--policy", str(run / "policy"), *args]) == 0  # the run's weights-only checkpoint
     full = tmp_path / f"{run.name}-full.json"
     assert main(["eval", "--policy", str(run / "model.zip"), *args[:-3], "--out", str(full), "--quiet"]) == 2
-    assert main(["eval", "--policy", str(run / "model.zip"), *args[:-3], "--out", str(full), "--quiet",
-                 "--trust-policy-code"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "eval",
+                "--policy",
+                str(run / "model.zip"),
+                *args[:-3],
+                "--out",
+                str(full),
+                "--quiet",
+                "--trust-policy-code",
+            ]
+        )
+        == 0
+    )
     doc = load_result(out)
-    assert [r["runs"][0]["final_rotation_error"] for r in doc["results"]] == \
-        [r["runs"][0]["final_rotation_error"] for r in load_result(full)["results"]]  # fmt: skip
+    assert [r["runs"][0]["final_rotation_error"] for r in doc["results"]] == [
+        r["runs"][0]["final_rotation_error"] for r in load_result(full)["results"]
+    ]
     return doc
 
 
 def test_smoke_oracle_multitask_geometry_end_to_end(tmp_path):
     oracle = tmp_path / "oracle"
-    assert _train_cli(["train", "oracle", "--object", "cube", "--run-dir", str(oracle), "--total-env-steps", "400",
-                       "--no-progress"]) == 0  # fmt: skip
+    assert (
+        _train_cli(
+            [
+                "train",
+                "oracle",
+                "--object",
+                "cube",
+                "--run-dir",
+                str(oracle),
+                "--total-env-steps",
+                "400",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     assert len((oracle / "progress.csv").read_text().splitlines()) == 1 + 2  # header + 2 cycles of 2 episodes
     doc = _eval(tmp_path, oracle)
     assert doc["method"]["hyperparameters"]["config"]["hidden"] == [64, 64]
     assert doc["runs"][0]["training_env_steps"] == 400 and doc["method"]["training_objects"] == ["cube"]
 
     multi = tmp_path / "multitask"
-    assert _train_cli(["train", "multitask", "--objects", "cube", "dice", "--run-dir", str(multi),
-                       "--total-env-steps", "400", "--no-progress"]) == 0  # fmt: skip
+    assert (
+        _train_cli(
+            [
+                "train",
+                "multitask",
+                "--objects",
+                "cube",
+                "dice",
+                "--run-dir",
+                str(multi),
+                "--total-env-steps",
+                "400",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     _eval(tmp_path, multi)
 
     encoder = tmp_path / "encoder"
-    assert _train_cli(["train", "encoder", "--budget", "smoke", "--objects", "cube", "dice", "--epochs",
-                       "2", "--samples-per-epoch", "16",
-                       "--collision", "convex_hull", "--out", str(encoder), "--device", "cpu"]) == 0  # fmt: skip
+    assert (
+        _train_cli(
+            [
+                "train",
+                "encoder",
+                "--budget",
+                "smoke",
+                "--objects",
+                "cube",
+                "dice",
+                "--epochs",
+                "2",
+                "--samples-per-epoch",
+                "16",
+                "--collision",
+                "convex_hull",
+                "--out",
+                str(encoder),
+                "--device",
+                "cpu",
+            ]
+        )
+        == 0
+    )
     metrics = json.loads((encoder / "metrics.json").read_text())
     assert 0 <= metrics["train_objects"]["accuracy"] <= 1 and [h["lr"] for h in metrics["history"]] == [4.086e-4] * 2
     geo = tmp_path / "geometry"
-    assert _train_cli(["train", "geometry", "--objects", "cube", "dice", "--encoder", str(encoder / "encoder.pt"),
-                       "--run-dir", str(geo), "--total-env-steps", "400", "--no-progress"]) == 0  # fmt: skip
+    assert (
+        _train_cli(
+            [
+                "train",
+                "geometry",
+                "--objects",
+                "cube",
+                "dice",
+                "--encoder",
+                str(encoder / "encoder.pt"),
+                "--run-dir",
+                str(geo),
+                "--total-env-steps",
+                "400",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     _eval(tmp_path, geo)
 
 
@@ -529,13 +649,16 @@ def test_resume_continues_and_a_used_run_dir_is_refused(tmp_path, capsys):
     assert len(sb3) == 1 + 2 and "rollout/success_rate" in sb3[0] and "time/total_timesteps" in sb3[0]
 
 
-@pytest.mark.parametrize(("change", "needle"), [
-    ({"model": "../../victim.zip"}, "a file the trainer writes"),
-    ({"replay": "/etc/passwd"}, "a file the trainer writes"),
-    ({"env_steps": -5}, "non-negative integer"),
-    ({"cycles": "2"}, "non-negative integer"),
-    (None, "damaged"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    ("change", "needle"),
+    [
+        ({"model": "../../victim.zip"}, "a file the trainer writes"),
+        ({"replay": "/etc/passwd"}, "a file the trainer writes"),
+        ({"env_steps": -5}, "non-negative integer"),
+        ({"cycles": "2"}, "non-negative integer"),
+        (None, "damaged"),
+    ],
+)
 def test_a_damaged_resume_state_is_one_line_and_deletes_nothing(tmp_path, capsys, change, needle):
     run = tmp_path / "run"
     base = ["train", "oracle", "--object", "cube", "--run-dir", str(run), "--no-progress"]
@@ -559,8 +682,9 @@ def test_a_second_training_on_one_run_folder_fails_at_once(tmp_path, capsys):
 
     run = tmp_path / "run"
     with path_lock(run):  # another process trains there (a killed sweep driver's job, say)
-        code = _train_cli(["train", "oracle", "--object", "cube", "--run-dir", str(run), "--no-progress",
-                           "--total-env-steps", "200"])  # fmt: skip
+        code = _train_cli(
+            ["train", "oracle", "--object", "cube", "--run-dir", str(run), "--no-progress", "--total-env-steps", "200"]
+        )
     err = capsys.readouterr().err
     assert code == 2 and "another training is writing this run folder" in err and not run.exists()
 
@@ -623,8 +747,12 @@ def test_policy_loader_acts_and_checks_the_observation(tmp_path):
     from baselines.policy_loader import load
 
     run = tmp_path / "run"  # through the core CLI: `train` is found as a `dexbench.commands` plugin
-    assert main(["train", "oracle", "--object", "cube", "--run-dir", str(run), "--total-env-steps", "200",
-                 "--no-progress"]) == 0  # fmt: skip
+    assert (
+        main(
+            ["train", "oracle", "--object", "cube", "--run-dir", str(run), "--total-env-steps", "200", "--no-progress"]
+        )
+        == 0
+    )
     env = gym.make(env_id("cube"), collision="convex_hull")
     policy = load(run / "model.zip", SimpleNamespace(observation="state"), env.observation_space, env.action_space)
     obs, _ = env.reset(seed=0)

@@ -42,8 +42,10 @@ def test_prepare_list_verify(home, capsys):
     assert main(["assets", "list", "--objects", "cube", "mug", "--collision", "convex_hull", "--json"]) == 0
     listed = json.loads(capsys.readouterr().out)
     assert listed["objects"] == {"cube": "missing", "mug": "missing"}
-    assert main(["assets", "prepare", "--objects", "cube", "mug", "--collision", "convex_hull",
-                 "--jobs", "2", "--quiet"]) == 0  # fmt: skip
+    assert (
+        main(["assets", "prepare", "--objects", "cube", "mug", "--collision", "convex_hull", "--jobs", "2", "--quiet"])
+        == 0
+    )
     assert "prepared 2 object(s)" in capsys.readouterr().err
     main(["assets", "list", "--objects", "cube", "mug", "--collision", "convex_hull", "--json"])
     assert json.loads(capsys.readouterr().out)["objects"] == {"cube": "ready", "mug": "ready"}
@@ -73,9 +75,11 @@ def test_assets_add_registers_custom_object(home, tmp_path):
     assert max(ext) <= 0.130 + 1e-6 and min(ext) <= 0.065 + 1e-6
     assert np.isfinite(env.step(env.action_space.sample())[0]["observation"]).all()
     # Persisted: a fresh process sees the id after `import dexbench`.
-    code = (f"import gymnasium as gym, dexbench; e = gym.make({dexbench.env_id('my_capsule')!r}, "
-            "collision='convex_hull');"
-            "print(e.reset(seed=0)[1]['object'])")  # fmt: skip
+    code = (
+        f"import gymnasium as gym, dexbench; e = gym.make({dexbench.env_id('my_capsule')!r}, "
+        "collision='convex_hull');"
+        "print(e.reset(seed=0)[1]['object'])"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=os.environ.copy())
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip().endswith("my_capsule")
@@ -182,8 +186,27 @@ def test_unranked_reasons_name_the_setting_and_its_source():
 def test_eval_and_validate_print_the_track_and_why_unranked(home, tmp_path, capsys):
     """`eval` and `leaderboard validate` name the result's track, and why it is unranked."""
     out = tmp_path / "r.json"
-    assert main(["eval", "--policy", "zero", "--objects", "cube", "--collision", "convex_hull", "--episodes", "1",
-                 "--track", "full", "--out", str(out), "--quiet"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "eval",
+                "--policy",
+                "zero",
+                "--objects",
+                "cube",
+                "--collision",
+                "convex_hull",
+                "--episodes",
+                "1",
+                "--track",
+                "full",
+                "--out",
+                str(out),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     err = capsys.readouterr().err
     assert "preparing" not in err
     assert "track full (DexRotate v" in err and "unranked: split=custom" in err
@@ -199,8 +222,25 @@ def test_eval_without_track_lands_in_the_track_it_was_run_on(home, tmp_path, cap
     from dexbench.eval.protocol import HULL_ENV_KWARGS, LITE2_ENV_KWARGS, LITE_ENV_KWARGS, track_for
 
     out = tmp_path / "r.json"
-    assert main(["eval", "--policy", "zero", "--objects", "cube", "--collision", "convex_hull", "--episodes", "1",
-                 "--out", str(out), "--quiet"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "eval",
+                "--policy",
+                "zero",
+                "--objects",
+                "cube",
+                "--collision",
+                "convex_hull",
+                "--episodes",
+                "1",
+                "--out",
+                str(out),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     err = capsys.readouterr().err
     assert "track hull (DexRotate v" in err and "collision" not in err.split("unranked:")[-1]
     assert json.loads(out.read_text())["track"] == "hull"

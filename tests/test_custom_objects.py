@@ -31,9 +31,13 @@ def _env(home: Path | str) -> dict[str, str]:
 
 def _python(code: str, home: Path | str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
-        [sys.executable, "-W", "always", "-c", code], capture_output=True, text=True, env=_env(home), cwd=cwd,
+        [sys.executable, "-W", "always", "-c", code],
+        capture_output=True,
+        text=True,
+        env=_env(home),
+        cwd=cwd,
         timeout=300,
-    )  # fmt: skip
+    )
 
 
 def _box(tmp_path: Path, name: str = "box.stl", extents: tuple[float, ...] = (0.05, 0.04, 0.03)) -> Path:
@@ -49,9 +53,29 @@ def _files_under(root: Path) -> list[str]:
 
 @pytest.mark.parametrize(
     "name",
-    ["thing\n", "thing\n\n", "\nthing", "Thing", "my-thing", "my thing", "", "thing.stl", "../x", "a" * 65,
-     "a" * 230, "_x", "mug", "cube", "all", "train", "test", "custom", 5, None],
-)  # fmt: skip
+    [
+        "thing\n",
+        "thing\n\n",
+        "\nthing",
+        "Thing",
+        "my-thing",
+        "my thing",
+        "",
+        "thing.stl",
+        "../x",
+        "a" * 65,
+        "a" * 230,
+        "_x",
+        "mug",
+        "cube",
+        "all",
+        "train",
+        "test",
+        "custom",
+        5,
+        None,
+    ],
+)
 def test_bad_custom_names_are_refused(name: object, asset_env: Path, tmp_path: Path) -> None:
     with pytest.raises(ValueError) as err:
         check_custom_name(name)
@@ -72,14 +96,22 @@ _GOOD = {"mesh": "MESH_PATH", "geom_euler": [0, 0, 0]}  # MESH_PATH: replaced by
 @pytest.mark.parametrize(
     "content",
     [
-        "[]", '"text"', "42", "null", '{"objects": []}', '{"objects": "x"}', '{"no_objects": {}}', "{not json",
-        "\x00\xff binary", "",
+        "[]",
+        '"text"',
+        "42",
+        "null",
+        '{"objects": []}',
+        '{"objects": "x"}',
+        '{"no_objects": {}}',
+        "{not json",
+        "\x00\xff binary",
+        "",
         json.dumps({"objects": {"bad\n": _GOOD, "ok_one": _GOOD}}),
         json.dumps({"objects": {"ok_one": _GOOD, "x": "not a dict", "y": {"mesh": 5}, "mug": _GOOD, "all": _GOOD}}),
         json.dumps({"objects": {"ok_one": _GOOD, "z": {"mesh": "/a.stl", "geom_euler": [1, "x"]}, "a" * 300: _GOOD}}),
         json.dumps({"objects": {"ok_one": _GOOD, "gone": {"mesh": "/nonexistent/gone.stl"}}}),
     ],
-)  # fmt: skip
+)
 def test_bad_registry_never_breaks_import(content: str, tmp_path: Path) -> None:
     home = tmp_path / "home"
     home.mkdir()
@@ -153,8 +185,11 @@ def test_parallel_adds_keep_every_entry(tmp_path: Path) -> None:
         assert p.returncode == 0, err
     objects = json.loads((home / REGISTRY_FILE).read_text())["objects"]
     assert sorted(objects) == sorted(f"thing{i}" for i in range(8))
-    out = _python("import dexbench, gymnasium as gym; dexbench.register_persisted(); print(sum(f'DexRotate-thing{i}-v'"
-                  " in str(list(gym.registry)) for i in range(8)))", home)  # fmt: skip
+    out = _python(
+        "import dexbench, gymnasium as gym; dexbench.register_persisted(); print(sum(f'DexRotate-thing{i}-v'"
+        " in str(list(gym.registry)) for i in range(8)))",
+        home,
+    )
     assert out.stdout.strip() == "8", out.stderr
 
 
@@ -163,8 +198,10 @@ def test_failed_add_leaves_nothing(asset_env: Path, tmp_path: Path) -> None:
     empty.write_bytes(b"")
     garbage = tmp_path / "garbage.stl"
     garbage.write_bytes(os.urandom(3000))
-    flat = write_stl(trimesh.Trimesh(vertices=[[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]],
-                                     faces=[[0, 1, 2], [1, 3, 2]]), tmp_path / "flat.stl")  # fmt: skip
+    flat = write_stl(
+        trimesh.Trimesh(vertices=[[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], faces=[[0, 1, 2], [1, 3, 2]]),
+        tmp_path / "flat.stl",
+    )
     for i, path in enumerate((empty, garbage, flat)):
         with pytest.raises(da.InvalidMeshError):
             register_object(f"bad_{i}", path, collision="convex_hull", persist=True)
@@ -207,8 +244,10 @@ def test_non_watertight_mesh_warns_and_gets_legacy_mass(asset_env: Path, tmp_pat
     # MuJoCo's legacy rule on the 10 remaining triangles (as an independent compile gives), under the closed box's
     import mujoco
 
-    xml = (f'<mujoco><asset><mesh name="m" file="{path}" inertia="legacy"/></asset><worldbody><body><freejoint/>'
-           '<geom type="mesh" mesh="m" density="567"/></body></worldbody></mujoco>')  # fmt: skip
+    xml = (
+        f'<mujoco><asset><mesh name="m" file="{path}" inertia="legacy"/></asset><worldbody><body><freejoint/>'
+        '<geom type="mesh" mesh="m" density="567"/></body></worldbody></mujoco>'
+    )
     assert md["mass"] == pytest.approx(float(mujoco.MjModel.from_xml_string(xml).body_mass[1]), rel=1e-6)
     assert 0.5 * 567.0 * 0.05**3 < md["mass"] < 567.0 * 0.05**3
     assert md["visual_watertight"] is False

@@ -91,8 +91,20 @@ def site(tmp_path_factory: pytest.TempPathFactory) -> Path:
     html = out / "html"
     env = dict(os.environ, DEXBENCH_DOCS_GALLERY="quick")
     env.pop("DEXBENCH_DOCS_SKIP_GENERATE", None)
-    cmd = [sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html",
-           "-d", str(out / "doctrees"), "docs", str(html)]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "-m",
+        "sphinx",
+        "-W",
+        "--keep-going",
+        "-q",
+        "-b",
+        "html",
+        "-d",
+        str(out / "doctrees"),
+        "docs",
+        str(html),
+    ]
     start = time.perf_counter()
     proc = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=600)
     elapsed = time.perf_counter() - start
@@ -118,8 +130,13 @@ def test_build_outputs(site: Path) -> None:
     for path in _subcommands():
         assert f"usage: {path}" in cli_page, path
     api_page = (site / "api.html").read_text()
-    for name in ("dexbench.DexRotateEnv", "dexbench.tasks.rotate.RotateConfig", "dexbench.eval.evaluate",
-                 "dexbench.wrappers.PointCloudObservation", "dexbench_assets.prepare"):  # fmt: skip
+    for name in (
+        "dexbench.DexRotateEnv",
+        "dexbench.tasks.rotate.RotateConfig",
+        "dexbench.eval.evaluate",
+        "dexbench.wrappers.PointCloudObservation",
+        "dexbench_assets.prepare",
+    ):
         assert f'id="{name}"' in api_page, name
     sys.path.insert(0, str(REPO / "docs" / "_scripts"))
     from docgen_gallery import LANDING_OBJECT, gallery_objects, gallery_settings, rollout_objects
@@ -137,14 +154,16 @@ def test_build_outputs(site: Path) -> None:
     assert f"{LANDING_OBJECT}-random.webp" in (site / "index.html").read_text()
 
 
-
 def test_no_flag_is_dash_mangled(site: Path) -> None:
     """A command pasted from the site runs: no en or em dash where a flag's ``--`` was (Sphinx's smart quotes)."""
     import re
 
     mangled = re.compile(r"(?<![\w\u2013\u2014-])[\u2013\u2014][a-z][a-z-]+")
-    bad = {str(page.relative_to(site)): found[:3] for page in site.rglob("*.html")
-           if (found := mangled.findall(page.read_text(encoding="utf-8")))}  # fmt: skip
+    bad = {
+        str(page.relative_to(site)): found[:3]
+        for page in site.rglob("*.html")
+        if (found := mangled.findall(page.read_text(encoding="utf-8")))
+    }
     assert not bad, f"dash-mangled flags: {bad}"
 
 
@@ -173,9 +192,12 @@ def browser(tmp_path_factory: pytest.TempPathFactory):
     with sync_api.sync_playwright() as pw:
         profile = tmp_path_factory.mktemp("chromium-profile")
         context = pw.chromium.launch_persistent_context(
-            str(profile), executable_path=str(CHROMIUM), args=CHROMIUM_ARGS, headless=True,
+            str(profile),
+            executable_path=str(CHROMIUM),
+            args=CHROMIUM_ARGS,
+            headless=True,
             viewport={"width": 1280, "height": 900},
-        )  # fmt: skip
+        )
         try:
             yield context
         finally:

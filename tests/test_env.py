@@ -45,8 +45,14 @@ def test_spaces_and_observation_layout():
     u = env.unwrapped
     assert env.action_space == gym.spaces.Box(-1, 1, (20,), np.float32)
     assert env.observation_space["observation"].shape == (OBS_DIM,) == (61,)
-    assert [b.name for b in OBS_LAYOUT] == ["hand_qpos", "hand_qvel", "object_pos", "object_quat", "object_linvel",
-                                            "object_angvel"]  # fmt: skip
+    assert [b.name for b in OBS_LAYOUT] == [
+        "hand_qpos",
+        "hand_qvel",
+        "object_pos",
+        "object_quat",
+        "object_linvel",
+        "object_angvel",
+    ]
     assert [b.size for b in OBS_LAYOUT] == [24, 24, 3, 4, 3, 3]
     assert env.observation_space["achieved_goal"].shape == (4,)
     assert env.observation_space["desired_goal"].shape == (4,)
@@ -180,8 +186,9 @@ def test_success_when_object_at_goal():
     # that depends on the seed and on the MuJoCo version), so the test reads where it rests instead of assuming it.
     from dexbench.rotations import quat_angle_scalar, yaw_quat
 
-    env = DexRotateEnv("cube", collision="convex_hull", config={"init_yaw_range": [0.0, 0.0],
-                                                                "goal_yaw_range": [0.0, 0.0]})  # fmt: skip
+    env = DexRotateEnv(
+        "cube", collision="convex_hull", config={"init_yaw_range": [0.0, 0.0], "goal_yaw_range": [0.0, 0.0]}
+    )
     np.testing.assert_allclose(env.reset(seed=2)[0]["desired_goal"], [1, 0, 0, 0])
     obs, reward, _, _, info = env.step(np.zeros(20))
     error = quat_angle_scalar(obs["achieved_goal"], obs["desired_goal"])
@@ -449,8 +456,10 @@ def test_malformed_actions_raise_value_error(action, match):
 
 @pytest.mark.parametrize("options", ["object", 5, ["object"]])
 def test_reset_options_must_be_a_dict(options):
-    for env in (DexRotateEnv("cube", collision="convex_hull"),
-                dexbench.DexRotateMultiEnv(["cube"], collision="convex_hull")):  # fmt: skip
+    for env in (
+        DexRotateEnv("cube", collision="convex_hull"),
+        dexbench.DexRotateMultiEnv(["cube"], collision="convex_hull"),
+    ):
         with pytest.raises(TypeError, match="options must be a dict"):
             env.reset(seed=0, options=options)
 

@@ -30,8 +30,14 @@ def scripted_runs():
 
 def _doc(per_object, split="custom", name="wave"):
     runs = [RunRecord(policy=p) for p in RUNS[: len(per_object[0]["runs"])]]
-    return build_result(per_object, SETTINGS, split=split, method=MethodInfo(name=name, algorithm="scripted"),
-                        runs=runs, command="pytest")  # fmt: skip
+    return build_result(
+        per_object,
+        SETTINGS,
+        split=split,
+        method=MethodInfo(name=name, algorithm="scripted"),
+        runs=runs,
+        command="pytest",
+    )
 
 
 def test_jobs_do_not_change_results(scripted_runs):
@@ -68,8 +74,28 @@ def test_in_memory_policy_matches_its_spec():
 
 def test_cli_eval_end_to_end(tmp_path, capsys):
     out = tmp_path / "zero.json"
-    assert main(["eval", "--policy", "zero", "--objects", "cube", "dice", "--episodes", "1",
-                 "--max-steps", "10", "--collision", "convex_hull", "--out", str(out), "--quiet"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "eval",
+                "--policy",
+                "zero",
+                "--objects",
+                "cube",
+                "dice",
+                "--episodes",
+                "1",
+                "--max-steps",
+                "10",
+                "--collision",
+                "convex_hull",
+                "--out",
+                str(out),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     doc = load_result(out)
     assert doc["runs"] == [{"policy": "zero", "training_seed": None, "training_env_steps": 0, "model_sha256": None}]
     assert doc["evaluation"]["command"].startswith("dexbench eval --policy zero --objects cube dice ")
@@ -101,8 +127,7 @@ def test_sb3_model_zip_policy(tmp_path):
     from stable_baselines3 import DDPG
 
     env = gym.make(env_id("cube"), collision="convex_hull")
-    model = DDPG("MultiInputPolicy", env, learning_starts=10, buffer_size=100, policy_kwargs={"net_arch": [16]},
-                 seed=0)  # fmt: skip
+    model = DDPG("MultiInputPolicy", env, learning_starts=10, buffer_size=100, policy_kwargs={"net_arch": [16]}, seed=0)
     path = tmp_path / "ddpg.zip"
     model.save(path)
     settings = EvalSettings(episodes=1, max_steps=5, collision="convex_hull")
@@ -222,8 +247,7 @@ def test_schema_v2_files_are_read_as_v4(good):
     assert read["assets"] is None and all(r["model_sha256"] is None for r in read["runs"])  # not recorded
     assert all(e["asset_sha256"] is None for e in read["results"])
     unchanged = ("schema_version", "assets", "runs", "results", "task")
-    assert {k: v for k, v in read.items() if k not in unchanged} == {
-        k: v for k, v in v2.items() if k not in unchanged}
+    assert {k: v for k, v in read.items() if k not in unchanged} == {k: v for k, v in v2.items() if k not in unchanged}
     assert read["task"] == {"family": "rotate", **v2["task"]}
     assert v2["schema_version"] == 2 and "family" not in v2["task"]  # the caller's document is not changed
     v2_family = copy.deepcopy(v2)
@@ -247,8 +271,10 @@ def test_tampered_aggregate(good):
     assert "consistent" in issue.rule
 
 
-@pytest.mark.parametrize("key, value", [("level", 0.5), ("reps", 10**9), ("seed", 7), ("reps", 100),
-                                        ("method", "stratified_over_seeds_per_object")])  # fmt: skip
+@pytest.mark.parametrize(
+    "key, value",
+    [("level", 0.5), ("reps", 10**9), ("seed", 7), ("reps", 100), ("method", "stratified_over_seeds_per_object")],
+)
 def test_bootstrap_is_the_protocols(good, key, value):
     import time
 
@@ -264,11 +290,19 @@ def test_schema_v1_files_are_refused_clearly(good):
     assert len(issues) == 1 and "later versions count independent training runs" in issues[0].message
 
 
-@pytest.mark.parametrize("where, value", [
-    (("method", "name"), "zero\n"), (("method", "name"), "a | forged | row"), (("method", "algorithm"), "<script>"),
-    (("method", "algorithm"), "x" * 65), (("compute", "notes"), "line\nbreak"), (("compute", "notes"), "n" * 501),
-    (("runs", 0, "policy"), "p\x00"), (("evaluation", "command"), "dexbench\r\n| x |"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "where, value",
+    [
+        (("method", "name"), "zero\n"),
+        (("method", "name"), "a | forged | row"),
+        (("method", "algorithm"), "<script>"),
+        (("method", "algorithm"), "x" * 65),
+        (("compute", "notes"), "line\nbreak"),
+        (("compute", "notes"), "n" * 501),
+        (("runs", 0, "policy"), "p\x00"),
+        (("evaluation", "command"), "dexbench\r\n| x |"),
+    ],
+)
 def test_free_text_is_constrained(good, where, value):
     target = good
     for part in where[:-1]:
@@ -330,10 +364,17 @@ def test_bootstrap_known_cases():
 def _card(**kw):
     from dexbench.eval.card import PolicyCard
 
-    fields = dict(method_name="geometry s0", algorithm="DDPG+HER", loader="dexddpg", observation="point_cloud",
-                  point_cloud={"num_points": 64}, env_id="DexRotate-Train-v2", env_kwargs={"collision": "coacd"},
-                  training={"objects": ["cube", "mug"], "env_steps": 3000, "seed": 0, "variant": "geometry"},
-                  hyperparameters={"lr": 1e-3, "net": [256, 256]})  # fmt: skip
+    fields = dict(
+        method_name="geometry s0",
+        algorithm="DDPG+HER",
+        loader="dexddpg",
+        observation="point_cloud",
+        point_cloud={"num_points": 64},
+        env_id="DexRotate-Train-v2",
+        env_kwargs={"collision": "coacd"},
+        training={"objects": ["cube", "mug"], "env_steps": 3000, "seed": 0, "variant": "geometry"},
+        hyperparameters={"lr": 1e-3, "net": [256, 256]},
+    )
     fields.update(kw)
     return PolicyCard(**fields)
 
@@ -392,10 +433,15 @@ def test_policy_card_rejects_bad_files(tmp_path):
     from dexbench.eval.card import CARD_FILE, PolicyCard, PolicyCardError
 
     path = tmp_path / CARD_FILE
-    for text, match in [("[" * 100_000, "not valid JSON"), ('{"format": 1}', "format"), ("[]", "JSON object"),
-                        ('{"format": "dexbench-policy-card/1", "x": 1}', "unknown field"),
-                        ('{"format": "dexbench-policy-card/1"}', "missing field"), ('{"a": NaN}', "valid JSON"),
-                        ('{"format": 1, "format": 2}', "duplicate key")]:
+    for text, match in [
+        ("[" * 100_000, "not valid JSON"),
+        ('{"format": 1}', "format"),
+        ("[]", "JSON object"),
+        ('{"format": "dexbench-policy-card/1", "x": 1}', "unknown field"),
+        ('{"format": "dexbench-policy-card/1"}', "missing field"),
+        ('{"a": NaN}', "valid JSON"),
+        ('{"format": 1, "format": 2}', "duplicate key"),
+    ]:
         path.write_text(text)
         with pytest.raises(PolicyCardError, match=match):
             PolicyCard.read(tmp_path)
@@ -415,8 +461,13 @@ def test_batched_episodes_match_the_single_env():
 
     batched = evaluate("zero", OBJECTS, SETTINGS)
     assert batched == evaluate(ZerosOneByOne(), OBJECTS, SETTINGS)
-    cloud = EvalSettings(episodes=2, max_steps=4, collision="convex_hull", observation="point_cloud",
-                         point_cloud={"num_points": 16, "sampling": "surface", "normalize": True, "normals": True})
+    cloud = EvalSettings(
+        episodes=2,
+        max_steps=4,
+        collision="convex_hull",
+        observation="point_cloud",
+        point_cloud={"num_points": 16, "sampling": "surface", "normalize": True, "normals": True},
+    )
     assert evaluate("zero", ["cube"], cloud) == evaluate(ZerosOneByOne(), ["cube"], cloud)
 
 
@@ -431,10 +482,11 @@ def test_vector_backend_matches_lockstep_envs():
     settings = EvalSettings(episodes=3, max_steps=10, collision="convex_hull")
     envs = harness.LockstepEnvs([harness.make_eval_env("cube", settings) for _ in seeds])
     assert harness._vector_episodes(policy, "cube", settings, seeds, "r") == harness._batched_episodes(
-        again, envs, seeds, "r")
+        again, envs, seeds, "r"
+    )
 
 
-LOADER_MODULE = '''
+LOADER_MODULE = """
 import json
 from pathlib import Path
 
@@ -469,7 +521,7 @@ def load(path, card, observation_space, action_space):
 
 
 load.weights_only = True  # it reads no pickle: dexbench loads it without --trust-policy-code
-'''
+"""
 
 
 @pytest.fixture
@@ -481,31 +533,58 @@ def card_run(tmp_path, monkeypatch):
     (site / "fake_loader-0.dist-info").mkdir(parents=True)
     (site / "fake_loader-0.dist-info" / "METADATA").write_text("Metadata-Version: 2.1\nName: fake-loader\nVersion: 0\n")
     (site / "fake_loader-0.dist-info" / "entry_points.txt").write_text(
-        "[dexbench.policy_loaders]\nfakecloud = fake_loader_mod:load\n")
+        "[dexbench.policy_loaders]\nfakecloud = fake_loader_mod:load\n"
+    )
     (site / "fake_loader_mod.py").write_text(LOADER_MODULE)
     monkeypatch.syspath_prepend(str(site))
     importlib.invalidate_caches()
     run = tmp_path / "runs" / "geo-s3"
     run.mkdir(parents=True)
     (run / "model.zip").write_bytes(b"weights")
-    _card(loader="fakecloud", point_cloud={"num_points": 16, "sampling": "surface", "normalize": True, "normals": True},
-          env_kwargs={"collision": "convex_hull"},
-          training={"objects": ["cube", "mug"], "env_steps": 3000, "seed": 3, "variant": "geometry"}).write(run)
+    _card(
+        loader="fakecloud",
+        point_cloud={"num_points": 16, "sampling": "surface", "normalize": True, "normals": True},
+        env_kwargs={"collision": "convex_hull"},
+        training={"objects": ["cube", "mug"], "env_steps": 3000, "seed": 3, "variant": "geometry"},
+    ).write(run)
     return run
 
 
 def test_cli_eval_reads_the_policy_card(card_run, tmp_path):
     out = tmp_path / "geo.json"
-    assert main(["eval", "--policy", str(card_run / "model.zip"), "--objects", "cube", "--episodes", "1",
-                 "--max-steps", "3", "--out", str(out), "--quiet"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "eval",
+                "--policy",
+                str(card_run / "model.zip"),
+                "--objects",
+                "cube",
+                "--episodes",
+                "1",
+                "--max-steps",
+                "3",
+                "--out",
+                str(out),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     doc = load_result(out)
     seen = [json.loads(line) for line in (tmp_path / "site" / "seen.jsonl").read_text().splitlines()]
     assert seen[0][2] == "fakecloud" and "point_cloud" in seen[0][3]
     assert doc["method"]["observation"] == "point_cloud" and doc["evaluation"]["point_cloud"]["num_points"] == 16
     assert doc["evaluation"]["env_kwargs"] == {"collision": "convex_hull"}  # from the card
     assert doc["method"]["name"] == "geometry s0" and doc["method"]["training_objects"] == ["cube", "mug"]
-    assert doc["runs"] == [{"policy": str(card_run / "model.zip"), "training_seed": 3, "training_env_steps": 3000,
-                            "model_sha256": hashlib.sha256(b"model.zip\0weights\0").hexdigest()}]
+    assert doc["runs"] == [
+        {
+            "policy": str(card_run / "model.zip"),
+            "training_seed": 3,
+            "training_env_steps": 3000,
+            "model_sha256": hashlib.sha256(b"model.zip\0weights\0").hexdigest(),
+        }
+    ]
     assert doc["method"]["hyperparameters"] == {"lr": 1e-3, "net": [256, 256]}
 
 
@@ -513,8 +592,23 @@ def test_card_task_is_never_overridden(card_run, tmp_path, capsys):
     card = json.loads((card_run / "dexbench_policy.json").read_text())
     (card_run / "dexbench_policy.json").write_text(json.dumps({**card, "task": "reorient"}))
     out = tmp_path / "x.json"
-    assert main(["eval", "--policy", str(card_run / "model.zip"), "--task", "rotate", "--objects", "cube",
-                 "--out", str(out), "--quiet"]) == 2  # fmt: skip
+    assert (
+        main(
+            [
+                "eval",
+                "--policy",
+                str(card_run / "model.zip"),
+                "--task",
+                "rotate",
+                "--objects",
+                "cube",
+                "--out",
+                str(out),
+                "--quiet",
+            ]
+        )
+        == 2
+    )
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "trained on task 'reorient'" in err and "--task reorient" in err
     assert not out.exists()
@@ -524,8 +618,21 @@ def test_card_with_a_missing_loader_fails_before_work(card_run, tmp_path, capsys
     card = json.loads((card_run / "dexbench_policy.json").read_text())
     card["loader"] = "not_installed"
     (card_run / "dexbench_policy.json").write_text(json.dumps(card))
-    assert main(["eval", "--policy", str(card_run / "model.zip"), "--objects", "cube", "--out",
-                 str(tmp_path / "x.json"), "--quiet"]) == 1  # fmt: skip
+    assert (
+        main(
+            [
+                "eval",
+                "--policy",
+                str(card_run / "model.zip"),
+                "--objects",
+                "cube",
+                "--out",
+                str(tmp_path / "x.json"),
+                "--quiet",
+            ]
+        )
+        == 1
+    )
     err = capsys.readouterr().err
     assert "not_installed" in err and "dexbench[train]" in err and "Traceback" not in err
 
@@ -546,8 +653,14 @@ def reorient_run():
 def test_reorient_evaluation_is_a_valid_reorient_result(reorient_run):
     settings, per_object = reorient_run
     assert per_object[0]["env_id"] == "DexReorient-cube-v2"
-    doc = build_result(per_object, settings, split="custom", method=MethodInfo(name="r", algorithm="random"),
-                       runs=[RunRecord(policy="random"), RunRecord(policy="zero")], command="pytest")  # fmt: skip
+    doc = build_result(
+        per_object,
+        settings,
+        split="custom",
+        method=MethodInfo(name="r", algorithm="random"),
+        runs=[RunRecord(policy="random"), RunRecord(policy="zero")],
+        command="pytest",
+    )
     assert doc["task"]["family"] == "reorient" and doc["task"]["env_ids"] == ["DexReorient-cube-v2"]
     assert doc["task"]["env_version"] == get_task("reorient").version and doc["track"] == "full"
     assert doc["evaluation"]["env_config"] == get_task("reorient").config_class().to_dict()
@@ -574,8 +687,29 @@ def test_reorient_batched_episodes_match_the_single_env(reorient_run):
 
 def test_cli_eval_reorient_end_to_end(tmp_path, capsys):
     out = tmp_path / "r.json"
-    assert main(["eval", "--task", "reorient", "--policy", "random", "--objects", "cube", "--collision",
-                 "convex_hull", "--episodes", "1", "--max-steps", "5", "--out", str(out), "--quiet"]) == 0
+    assert (
+        main(
+            [
+                "eval",
+                "--task",
+                "reorient",
+                "--policy",
+                "random",
+                "--objects",
+                "cube",
+                "--collision",
+                "convex_hull",
+                "--episodes",
+                "1",
+                "--max-steps",
+                "5",
+                "--out",
+                str(out),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     assert main(["leaderboard", "validate", str(out)]) == 0
     doc = load_result(out)
     assert doc["task"]["family"] == "reorient" and doc["results"][0]["env_id"] == "DexReorient-cube-v2"
@@ -656,8 +790,24 @@ def test_eval_off_a_terminal_says_what_finished(tmp_path):
     import sys
 
     out = tmp_path / "r.json"
-    argv = ["eval", "--policy", "zero", "--policy", "zero", "--objects", "cube", "mug", "--collision", "convex_hull",
-            "--episodes", "1", "--max-steps", "2", "--out", str(out)]  # fmt: skip
+    argv = [
+        "eval",
+        "--policy",
+        "zero",
+        "--policy",
+        "zero",
+        "--objects",
+        "cube",
+        "mug",
+        "--collision",
+        "convex_hull",
+        "--episodes",
+        "1",
+        "--max-steps",
+        "2",
+        "--out",
+        str(out),
+    ]
     proc = subprocess.run([sys.executable, "-m", "dexbench.cli", *argv], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     lines = [line for line in proc.stderr.splitlines() if line.startswith("dexbench eval: ")]

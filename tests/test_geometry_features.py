@@ -22,10 +22,19 @@ CACHED = {"point_features": "cached", "goal_pose": "fixed", "encoder_bn_train": 
 
 
 def _trainer(**changes):
-    config = BUDGETS["smoke"].configs["oracle"].replace(
-        num_envs=2, rollouts_per_cycle=2, batch_per_object=8, replay_ratio=4.0, hidden=(32, 32), num_points=16,
-        **changes,
-    )  # fmt: skip
+    config = (
+        BUDGETS["smoke"]
+        .configs["oracle"]
+        .replace(
+            num_envs=2,
+            rollouts_per_cycle=2,
+            batch_per_object=8,
+            replay_ratio=4.0,
+            hidden=(32, 32),
+            num_points=16,
+            **changes,
+        )
+    )
     th.manual_seed(0)
     cloud = run_settings(config)
     env = make_vec_env(
@@ -36,8 +45,9 @@ def _trainer(**changes):
     for net in nets[1:]:
         net.load_state_dict(nets[0].state_dict())  # one frozen encoder in the four networks
     poser = CloudPoser(OBJECTS, cloud, config.collision, model.device) if observes_clouds("geometry", config) else None
-    return CycleTrainer(model, env, list(OBJECTS), config, reward_function(OBJECTS, config.collision), 0, poser,
-                        horizon=HORIZON)  # fmt: skip
+    return CycleTrainer(
+        model, env, list(OBJECTS), config, reward_function(OBJECTS, config.collision), 0, poser, horizon=HORIZON
+    )
 
 
 def test_cached_features_are_stored_with_each_step_and_updates_run_no_pointnet():

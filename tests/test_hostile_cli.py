@@ -35,11 +35,18 @@ def no_work(monkeypatch):
     monkeypatch.setattr("dexbench.eval.harness._run_units", refuse)  # the workers' units start here
 
 
-@pytest.mark.parametrize("extra", [
-    ["--policy", "zero", "--jobs", "0"], ["--policy", "zero", "--jobs", "-3"], ["--policy", "zero", "--jobs", "two"],
-    ["--policy", "zero", "--seeds", "-1"], ["--policy", "zero", "--episodes", "0"],
-    ["--policy", "zero", "--training-env-steps", "-5"], ["--policy", "zero", "--training-env-steps", "1e3"],
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "extra",
+    [
+        ["--policy", "zero", "--jobs", "0"],
+        ["--policy", "zero", "--jobs", "-3"],
+        ["--policy", "zero", "--jobs", "two"],
+        ["--policy", "zero", "--seeds", "-1"],
+        ["--policy", "zero", "--episodes", "0"],
+        ["--policy", "zero", "--training-env-steps", "-5"],
+        ["--policy", "zero", "--training-env-steps", "1e3"],
+    ],
+)
 def test_usage_errors_exit_2_before_work(tmp_path, extra, capsys, no_work):
     with pytest.raises(SystemExit) as exit_info:
         main([*BASE, *extra, "--out", str(tmp_path / "r.json")])
@@ -48,25 +55,28 @@ def test_usage_errors_exit_2_before_work(tmp_path, extra, capsys, no_work):
     assert not list(tmp_path.iterdir())
 
 
-@pytest.mark.parametrize("extra, words", [
-    (["--policy", "zero", "--hyperparameters", "{not json"], "--hyperparameters"),
-    (["--policy", "zero", "--hyperparameters", "[1, 2]"], "JSON object"),
-    (["--policy", "zero", "--hyperparameters", "[" * 50_000 + "]" * 50_000], "--hyperparameters"),
-    (["--policy", "zero", "--hyperparameters", '{"a": NaN}'], "--hyperparameters"),
-    (["--policy", "zero", "--hyperparameters", '{"lr": 1, "lr": 2}'], "duplicate key"),
-    (["--policy", "zero", "--training-objects", "cube,nope_object"], "nope_object"),
-    (["--policy", "zero", "--training-objects", "cube,cube"], "--training-objects"),
-    (["--policy", "zero", "--method-name", "zero\n"], "--method-name"),
-    (["--policy", "zero", "--method-name", "a | forged | row"], "--method-name"),
-    (["--policy", "zero", "--algorithm", "<script>alert(1)</script>"], "--algorithm"),
-    (["--policy", "zero", "--compute-notes", "two\nlines"], "--compute-notes"),
-    (["--policy", "zero", "--objects", "mug", "mug"], "more than once"),
-    (["--policy", "sb3:NOPE:x.zip"], "ALGO"),
-    (["--policy", "missing/model.zip"], "not found"),
-    (["--policy", "no_such_module:make"], "cannot import"),
-    (["--policy", "greedy"], "unknown policy"),
-    (["--policy", "zero", "--num-points", "64"], "--num-points"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "extra, words",
+    [
+        (["--policy", "zero", "--hyperparameters", "{not json"], "--hyperparameters"),
+        (["--policy", "zero", "--hyperparameters", "[1, 2]"], "JSON object"),
+        (["--policy", "zero", "--hyperparameters", "[" * 50_000 + "]" * 50_000], "--hyperparameters"),
+        (["--policy", "zero", "--hyperparameters", '{"a": NaN}'], "--hyperparameters"),
+        (["--policy", "zero", "--hyperparameters", '{"lr": 1, "lr": 2}'], "duplicate key"),
+        (["--policy", "zero", "--training-objects", "cube,nope_object"], "nope_object"),
+        (["--policy", "zero", "--training-objects", "cube,cube"], "--training-objects"),
+        (["--policy", "zero", "--method-name", "zero\n"], "--method-name"),
+        (["--policy", "zero", "--method-name", "a | forged | row"], "--method-name"),
+        (["--policy", "zero", "--algorithm", "<script>alert(1)</script>"], "--algorithm"),
+        (["--policy", "zero", "--compute-notes", "two\nlines"], "--compute-notes"),
+        (["--policy", "zero", "--objects", "mug", "mug"], "more than once"),
+        (["--policy", "sb3:NOPE:x.zip"], "ALGO"),
+        (["--policy", "missing/model.zip"], "not found"),
+        (["--policy", "no_such_module:make"], "cannot import"),
+        (["--policy", "greedy"], "unknown policy"),
+        (["--policy", "zero", "--num-points", "64"], "--num-points"),
+    ],
+)
 def test_bad_arguments_are_one_line_errors_before_work(tmp_path, extra, words, capsys, no_work):
     code, out, err = _run([*BASE, *extra, "--out", str(tmp_path / "r.json")], capsys)
     assert code == 2, err
@@ -82,12 +92,18 @@ def test_bad_out_paths(tmp_path, capsys, no_work):
     assert (tmp_path / "file").read_text() == "keep"
 
 
-@pytest.mark.parametrize("spec, words", [
-    ("os:getcwd", "factory"), ("scripted_policy:make_string", "not a policy"),
-    ("scripted_policy:make_raises", "factory broke"), ("scripted_policy:make_exit", "SystemExit"),
-    ("scripted_policy:make_nan", "non-finite"), ("scripted_policy:make_wrong_shape", "shape"),
-    ("json:JSONDecodeError", "not a policy"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "spec, words",
+    [
+        ("os:getcwd", "factory"),
+        ("scripted_policy:make_string", "not a policy"),
+        ("scripted_policy:make_raises", "factory broke"),
+        ("scripted_policy:make_exit", "SystemExit"),
+        ("scripted_policy:make_nan", "non-finite"),
+        ("scripted_policy:make_wrong_shape", "shape"),
+        ("json:JSONDecodeError", "not a policy"),
+    ],
+)
 def test_misbehaving_policies(tmp_path, spec, words, capsys):
     code, _, err = _run([*BASE, "--policy", spec, "--out", str(tmp_path / "r.json")], capsys)
     assert code != 0 and words in err and "Traceback" not in err and err.count("\n") == 1, err
@@ -97,10 +113,30 @@ def test_misbehaving_policies(tmp_path, spec, words, capsys):
 def test_policy_exiting_in_a_worker_is_an_error(tmp_path):
     """SystemExit(0) raised by a policy in a worker: non-zero exit, a clear message, no file."""
     out = tmp_path / "r.json"
-    proc = subprocess.run([sys.executable, "-m", "dexbench.cli", *BASE[:-1], "--objects", "cube", "dice",
-                           "--policy", "zero", "--policy", "scripted_policy:make_exit", "--jobs", "2", "--out",
-                           str(out), "--quiet"], capture_output=True, text=True, timeout=300,
-                          env={**os.environ, "PYTHONPATH": f"{TESTS.parent}{os.pathsep}{TESTS}"})  # fmt: skip
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "dexbench.cli",
+            *BASE[:-1],
+            "--objects",
+            "cube",
+            "dice",
+            "--policy",
+            "zero",
+            "--policy",
+            "scripted_policy:make_exit",
+            "--jobs",
+            "2",
+            "--out",
+            str(out),
+            "--quiet",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env={**os.environ, "PYTHONPATH": f"{TESTS.parent}{os.pathsep}{TESTS}"},
+    )
     assert proc.returncode != 0 and "SystemExit" in proc.stderr and "Traceback" not in proc.stderr
     assert not out.exists()
 
@@ -168,8 +204,26 @@ def _descendants(pid):
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
 def test_terminated_parallel_eval_leaves_no_orphans(tmp_path, sig):
     """After SIGTERM (or kill -9) of ``eval --jobs 2``, workers and the forkserver exit and release the pipe."""
-    argv = [sys.executable, "-m", "dexbench.cli", "eval", "--policy", "random", "--objects", "cube", "mug", "dice",
-            "--collision", "convex_hull", "--episodes", "20", "--jobs", "2", "--out", str(tmp_path / "r.json")]
+    argv = [
+        sys.executable,
+        "-m",
+        "dexbench.cli",
+        "eval",
+        "--policy",
+        "random",
+        "--objects",
+        "cube",
+        "mug",
+        "dice",
+        "--collision",
+        "convex_hull",
+        "--episodes",
+        "20",
+        "--jobs",
+        "2",
+        "--out",
+        str(tmp_path / "r.json"),
+    ]
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=os.environ.copy())
     deadline = time.monotonic() + 120
     while len(_descendants(proc.pid)) < 3 and time.monotonic() < deadline:  # forkserver + 2 workers

@@ -41,8 +41,14 @@ def _run(argv, capsys):
 def _cli(args, timeout=240, **kwargs):
     """``python -m dexbench.cli ARGS`` in a subprocess (a policy may end its process): (status, output)."""
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), str(TESTS), os.environ.get("PYTHONPATH", "")])}
-    proc = subprocess.run([sys.executable, "-m", "dexbench.cli", *args], capture_output=True, text=True,
-                          timeout=timeout, env=env, **kwargs)  # fmt: skip
+    proc = subprocess.run(
+        [sys.executable, "-m", "dexbench.cli", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=env,
+        **kwargs,
+    )
     return proc.returncode, proc.stdout + proc.stderr
 
 
@@ -59,22 +65,45 @@ def no_work(monkeypatch):
 
 def _unit(run, errors, successes=None, any_step=None):
     under = sum(e < 0.1 for e in errors)
-    return {"run": run, "episodes": len(errors), "successes": under if successes is None else successes,
-            "successes_any_step": max(under, 1) if any_step is None else any_step, "drops": 0,
-            "final_rotation_error": list(errors)}  # fmt: skip
+    return {
+        "run": run,
+        "episodes": len(errors),
+        "successes": under if successes is None else successes,
+        "successes_any_step": max(under, 1) if any_step is None else any_step,
+        "drops": 0,
+        "final_rotation_error": list(errors),
+    }
 
 
-def synthetic(objects=("cube", "mug"), n_runs=2, errors=(0.05, 0.5, 1.0), env_kwargs=None, training="none",
-              policies=None, seed_shift=0.0):  # fmt: skip
+def synthetic(
+    objects=("cube", "mug"),
+    n_runs=2,
+    errors=(0.05, 0.5, 1.0),
+    env_kwargs=None,
+    training="none",
+    policies=None,
+    seed_shift=0.0,
+):
     """A valid result built without simulating (the raw counts are made up, and consistent)."""
     settings = EvalSettings(episodes=len(errors), collision="convex_hull", env_kwargs=env_kwargs or {})
-    per_object = [{"object": name, "env_id": settings.env_id(name), "asset_sha256": "a" * 64,
-                   "episode_seeds": episode_seeds(name, len(errors)),
-                   "runs": [_unit(r, [e + 0.01 * r + 0.001 * k + seed_shift for e in errors]) for r in range(n_runs)]}
-                  for k, name in enumerate(objects)]  # fmt: skip
+    per_object = [
+        {
+            "object": name,
+            "env_id": settings.env_id(name),
+            "asset_sha256": "a" * 64,
+            "episode_seeds": episode_seeds(name, len(errors)),
+            "runs": [_unit(r, [e + 0.01 * r + 0.001 * k + seed_shift for e in errors]) for r in range(n_runs)],
+        }
+        for k, name in enumerate(objects)
+    ]
     runs = [RunRecord(policy=p, model_sha256=d) for p, d in (policies or [(f"p{r}", None) for r in range(n_runs)])]
-    return build_result(per_object, settings, split="custom", method=MethodInfo("wave", "scripted",
-                        training_objects=training), runs=runs)  # fmt: skip
+    return build_result(
+        per_object,
+        settings,
+        split="custom",
+        method=MethodInfo("wave", "scripted", training_objects=training),
+        runs=runs,
+    )
 
 
 def issues(doc):
@@ -114,8 +143,10 @@ def test_eval_out_refuses_its_own_inputs(tmp_path, monkeypatch, capsys, no_work)
     run = tmp_path / "run"
     run.mkdir()
     (run / "model.zip").write_bytes(b"trained weights")
-    code, _, err = _run([*BASE, "--policy", f"sb3:PPO:{run / 'model.zip'}", "--trust-policy-code", "--out",
-                         str(run / "model.zip")], capsys)  # fmt: skip
+    code, _, err = _run(
+        [*BASE, "--policy", f"sb3:PPO:{run / 'model.zip'}", "--trust-policy-code", "--out", str(run / "model.zip")],
+        capsys,
+    )
     assert code == 2 and "input of this command" in err and (run / "model.zip").read_bytes() == b"trained weights"
     (tmp_path / "mypolicy.py").write_text("from hostile_policies import zero as make\n")
     monkeypatch.syspath_prepend(str(tmp_path))
@@ -134,8 +165,9 @@ def _board(tmp_path):
     return root
 
 
-@pytest.mark.parametrize("target", ["entries/wave--custom.json", "entries/new.json", "schema.json",
-                                    "reported/table.md"])  # fmt: skip
+@pytest.mark.parametrize(
+    "target", ["entries/wave--custom.json", "entries/new.json", "schema.json", "reported/table.md"]
+)
 def test_leaderboard_build_never_writes_into_its_own_data(tmp_path, target, capsys):
     root = _board(tmp_path)
     before = {p: p.read_bytes() for p in root.rglob("*") if p.is_file()}
@@ -172,15 +204,30 @@ def test_eval_out_dash_prints_the_result(capsys):
 
 # ------------------------------------------------------------------ evaluations that never end
 @needs_meshes
-@pytest.mark.parametrize("policy, jobs, words", [
-    ("exits0", "1", "exited with status 0"),
-    ("killed", "2", "SIGKILL"),
-    ("segfault", "1", "SIGSEGV"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "policy, jobs, words",
+    [
+        ("exits0", "1", "exited with status 0"),
+        ("killed", "2", "SIGKILL"),
+        ("segfault", "1", "SIGSEGV"),
+    ],
+)
 def test_lost_workers_fail_the_unit_with_a_message(tmp_path, policy, jobs, words):
     out = tmp_path / "r.json"
-    code, text = _cli([*BASE, "--objects", "cube", "dice", "--policy", f"hostile_policies:{policy}", "--jobs", jobs,
-                       "--out", str(out)])  # fmt: skip
+    code, text = _cli(
+        [
+            *BASE,
+            "--objects",
+            "cube",
+            "dice",
+            "--policy",
+            f"hostile_policies:{policy}",
+            "--jobs",
+            jobs,
+            "--out",
+            str(out),
+        ]
+    )
     assert code == 1 and words in text and "twice" in text and "Traceback" not in text, text
     assert not out.exists()
 
@@ -202,16 +249,42 @@ def test_a_lost_worker_is_retried_once(tmp_path):
 @pytest.mark.parametrize("policy, jobs", [("sleeps", "1"), ("spins", "2")])
 def test_hung_policies_hit_the_step_time_limit(tmp_path, policy, jobs):
     start = time.monotonic()
-    code, text = _cli([*BASE, "--objects", "cube", "dice", "--policy", f"hostile_policies:{policy}", "--jobs", jobs,
-                       "--step-timeout", "1", "--out", str(tmp_path / "r.json")])  # fmt: skip
+    code, text = _cli(
+        [
+            *BASE,
+            "--objects",
+            "cube",
+            "dice",
+            "--policy",
+            f"hostile_policies:{policy}",
+            "--jobs",
+            jobs,
+            "--step-timeout",
+            "1",
+            "--out",
+            str(tmp_path / "r.json"),
+        ]
+    )
     assert code == 1 and "longer than 1 s" in text and "--step-timeout" in text, text
     assert time.monotonic() - start < 120 and not (tmp_path / "r.json").exists()
 
 
 @needs_meshes
 def test_base_exception_in_a_policy_is_a_policy_error(tmp_path):
-    code, text = _cli([*BASE, "--policy", "hostile_policies:base_exception", "--jobs", "2", "--objects", "cube",
-                       "dice", "--out", str(tmp_path / "r.json")])  # fmt: skip
+    code, text = _cli(
+        [
+            *BASE,
+            "--policy",
+            "hostile_policies:base_exception",
+            "--jobs",
+            "2",
+            "--objects",
+            "cube",
+            "dice",
+            "--out",
+            str(tmp_path / "r.json"),
+        ]
+    )
     assert code == 1 and "Escape(out of here)" in text and "Traceback" not in text, text
 
 
@@ -235,8 +308,20 @@ def test_in_process_step_limit():
 @needs_meshes
 def test_progress_holds_finished_units_only_after_a_lost_worker(tmp_path):
     out = tmp_path / "r.json"
-    code, text = _cli([*BASE, "--objects", "cube", "dice", "--policy", "hostile_policies:exits_on_dice",
-                       "--policy", "hostile_policies:exits_on_dice", "--out", str(out)])  # fmt: skip
+    code, text = _cli(
+        [
+            *BASE,
+            "--objects",
+            "cube",
+            "dice",
+            "--policy",
+            "hostile_policies:exits_on_dice",
+            "--policy",
+            "hostile_policies:exits_on_dice",
+            "--out",
+            str(out),
+        ]
+    )
     assert code == 1 and "twice" in text and "run 1" in text and "'dice'" in text, text
     progress = json.loads((tmp_path / ".r.json.progress.json").read_text())
     assert set(progress["units"]) == {"0/cube", "1/cube", "0/dice"}  # what finished, and nothing else
@@ -256,26 +341,32 @@ def test_success_counts_must_match_the_final_errors():
     assert "$.results[0].runs[0].successes" in paths(doc)
 
 
-@pytest.mark.parametrize("change", [
-    lambda ev: ev["env_config"].update(success_threshold=3.0),
-    lambda ev: ev["env_config"].update(n_substeps=1),
-    lambda ev: ev["env_config"].pop("drop_height"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "change",
+    [
+        lambda ev: ev["env_config"].update(success_threshold=3.0),
+        lambda ev: ev["env_config"].update(n_substeps=1),
+        lambda ev: ev["env_config"].pop("drop_height"),
+    ],
+)
 def test_env_config_must_be_the_one_env_kwargs_give(change):
     doc = synthetic()
     change(doc["evaluation"])
     assert "$.evaluation.env_config" in paths(doc)
 
 
-@pytest.mark.parametrize("kwargs, words", [
-    ({"object_name": "mug"}, "object_name"),
-    ({"task": "reorient"}, "task"),
-    ({"frobnicate": 1}, "unknown env kwarg"),
-    ({"reward_type": "bogus"}, "reward"),
-    ({"config": {"n_substeps": 0}}, "n_substeps"),
-    ({"config": {"warp": 9}}, "warp"),
-    ({"width": -5}, "width"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "kwargs, words",
+    [
+        ({"object_name": "mug"}, "object_name"),
+        ({"task": "reorient"}, "task"),
+        ({"frobnicate": 1}, "unknown env kwarg"),
+        ({"reward_type": "bogus"}, "reward"),
+        ({"config": {"n_substeps": 0}}, "n_substeps"),
+        ({"config": {"warp": 9}}, "warp"),
+        ({"width": -5}, "width"),
+    ],
+)
 def test_env_kwargs_the_harness_could_never_have_used(kwargs, words):
     doc = synthetic()
     doc["evaluation"]["env_kwargs"].update(kwargs)
@@ -297,10 +388,19 @@ def test_the_same_model_twice_is_one_run():
 
 
 def test_a_card_may_not_set_the_object_or_unknown_kwargs():
-    card = dict(format="dexbench-policy-card/1", method_name="m", algorithm="a", loader="l", observation="state",
-                env_id="DexRotate-cube-v2", training={"objects": ["cube"], "env_steps": 1, "seed": 0, "variant": "v"})
-    for kwargs, words in (({"collision": "coacd", "object_name": "mug"}, "object_name"),
-                          ({"collision": "coacd", "frobnicate": 2}, "unknown env kwarg")):  # fmt: skip
+    card = dict(
+        format="dexbench-policy-card/1",
+        method_name="m",
+        algorithm="a",
+        loader="l",
+        observation="state",
+        env_id="DexRotate-cube-v2",
+        training={"objects": ["cube"], "env_steps": 1, "seed": 0, "variant": "v"},
+    )
+    for kwargs, words in (
+        ({"collision": "coacd", "object_name": "mug"}, "object_name"),
+        ({"collision": "coacd", "frobnicate": 2}, "unknown env kwarg"),
+    ):
         with pytest.raises(PolicyCardError, match=words):
             PolicyCard.from_dict({**card, "env_kwargs": kwargs})
 
@@ -320,8 +420,15 @@ def test_forged_progress_units_are_run_again(tmp_path, capsys):
         "mangled",
     ]
     for forged in forged_units:
-        progress.write_text(json.dumps({"format": "dexbench-eval-progress/1", "fingerprint": key,
-                                        "units": {"0/cube": forged, "7/cube": forged}}))  # fmt: skip
+        progress.write_text(
+            json.dumps(
+                {
+                    "format": "dexbench-eval-progress/1",
+                    "fingerprint": key,
+                    "units": {"0/cube": forged, "7/cube": forged},
+                }
+            )
+        )
         again = evaluate(["zero", "random"], ["cube"], settings, progress_file=progress)
         assert again == first
         assert "running it again" in capsys.readouterr().err
@@ -342,9 +449,13 @@ def _results_in_another_order(doc):
             unit["run"] = run
     other["task"]["env_ids"] = [e["env_id"] for e in other["results"]]
     other["method"]["name"] = "renamed copy"
-    return build_result([{k: v for k, v in e.items() if k != "summary"} for e in other["results"]],
-                        EvalSettings(episodes=3, collision="convex_hull"), split="custom",
-                        method=MethodInfo("renamed copy", "scripted"), runs=[RunRecord("q0"), RunRecord("q1")])
+    return build_result(
+        [{k: v for k, v in e.items() if k != "summary"} for e in other["results"]],
+        EvalSettings(episodes=3, collision="convex_hull"),
+        split="custom",
+        method=MethodInfo("renamed copy", "scripted"),
+        runs=[RunRecord("q0"), RunRecord("q1")],
+    )
 
 
 def test_a_run_copied_as_another_run_is_refused(tmp_path):
@@ -352,11 +463,18 @@ def test_a_run_copied_as_another_run_is_refused(tmp_path):
     entries.mkdir()
     base = synthetic(n_runs=2)
     for entry in base["results"]:  # the copy, its episodes in another order: the same run
-        entry["runs"][1] = {**entry["runs"][0], "run": 1,
-                            "final_rotation_error": entry["runs"][0]["final_rotation_error"][::-1]}
-    doc = build_result([{k: v for k, v in e.items() if k != "summary"} for e in base["results"]],
-                       EvalSettings(episodes=3, collision="convex_hull"), split="custom",
-                       method=MethodInfo("copied", "scripted"), runs=[RunRecord("p0"), RunRecord("p1")])
+        entry["runs"][1] = {
+            **entry["runs"][0],
+            "run": 1,
+            "final_rotation_error": entry["runs"][0]["final_rotation_error"][::-1],
+        }
+    doc = build_result(
+        [{k: v for k, v in e.items() if k != "summary"} for e in base["results"]],
+        EvalSettings(episodes=3, collision="convex_hull"),
+        split="custom",
+        method=MethodInfo("copied", "scripted"),
+        runs=[RunRecord("p0"), RunRecord("p1")],
+    )
     path = tmp_path / "a.json"
     path.write_text(json.dumps(doc))
     with pytest.raises(LeaderboardError, match="run 1 repeats run 0"):
@@ -384,9 +502,13 @@ def test_a_resubmission_with_its_episodes_permuted_is_a_duplicate(tmp_path):
         for unit in entry["runs"]:
             unit["final_rotation_error"] = unit["final_rotation_error"][::-1]
     other["method"]["name"] = "permuted copy"
-    again = build_result([{k: v for k, v in e.items() if k != "summary"} for e in other["results"]],
-                         EvalSettings(episodes=3, collision="convex_hull"), split="custom",
-                         method=MethodInfo("permuted copy", "scripted"), runs=[RunRecord("q0"), RunRecord("q1")])
+    again = build_result(
+        [{k: v for k, v in e.items() if k != "summary"} for e in other["results"]],
+        EvalSettings(episodes=3, collision="convex_hull"),
+        split="custom",
+        method=MethodInfo("permuted copy", "scripted"),
+        runs=[RunRecord("q0"), RunRecord("q1")],
+    )
     (tmp_path / "b.json").write_text(json.dumps(again))
     with pytest.raises(LeaderboardError, match="duplicates"):
         submit(tmp_path / "b.json", entries)
@@ -444,14 +566,21 @@ except BaseException:
 """
 
 
-@pytest.mark.parametrize("command", [["assets", "list", "--objects", "cube"], [*BASE, "--policy", "zero",
-                                     "--out", "r.json"]])  # fmt: skip
+@pytest.mark.parametrize(
+    "command", [["assets", "list", "--objects", "cube"], [*BASE, "--policy", "zero", "--out", "r.json"]]
+)
 def test_ctrl_c_swallowed_by_a_library_import_still_exits_130(tmp_path, command):
     (tmp_path / "trimesh").mkdir()
     (tmp_path / "trimesh" / "__init__.py").write_text(FAKE_TRIMESH)
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), str(REPO), os.environ.get("PYTHONPATH", "")])}
-    proc = subprocess.run([sys.executable, "-m", "dexbench.cli", *command], capture_output=True, text=True,
-                          timeout=120, env=env, cwd=tmp_path)  # fmt: skip
+    proc = subprocess.run(
+        [sys.executable, "-m", "dexbench.cli", *command],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=env,
+        cwd=tmp_path,
+    )
     assert proc.returncode == 130, proc.stderr
     assert "Traceback" not in proc.stderr and not (tmp_path / "r.json").exists()
 
@@ -471,8 +600,18 @@ def test_ctrl_c_early_in_eval_exits_130(tmp_path, delay):
     loaded machine) interrupts that import: the process then ends with the interrupted import's traceback.
     """
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])}
-    argv = [sys.executable, "-m", "dexbench.cli", *BASE, "--episodes", "400", "--policy", "random",
-            "--out", str(tmp_path / "r.json")]  # fmt: skip  (400 episodes: still running at the last delay)
+    argv = [
+        sys.executable,
+        "-m",
+        "dexbench.cli",
+        *BASE,
+        "--episodes",
+        "400",
+        "--policy",
+        "random",
+        "--out",
+        str(tmp_path / "r.json"),
+    ]  # fmt: skip  (400 episodes: still running at the last delay)
     proc = subprocess.Popen(argv, env=env, stderr=subprocess.PIPE, text=True)
     time.sleep(delay)
     proc.send_signal(signal.SIGINT)
@@ -486,12 +625,15 @@ def test_ctrl_c_early_in_eval_exits_130(tmp_path, delay):
 
 # ------------------------------------------------------------------------- resource limits first
 @needs_meshes
-@pytest.mark.parametrize("extra, words", [
-    (["--observation", "point_cloud", "--num-points", "900000000"], "--num-points"),
-    (["--step-timeout", "1e9"], "--step-timeout"),
-    (["--step-timeout", "nan"], "--step-timeout"),
-    (["--training-env-steps", "9" * 300], "--training-env-steps"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "extra, words",
+    [
+        (["--observation", "point_cloud", "--num-points", "900000000"], "--num-points"),
+        (["--step-timeout", "1e9"], "--step-timeout"),
+        (["--step-timeout", "nan"], "--step-timeout"),
+        (["--training-env-steps", "9" * 300], "--training-env-steps"),
+    ],
+)
 def test_limits_are_usage_errors(tmp_path, extra, words, capsys, no_work):
     with pytest.raises(SystemExit) as info:
         main([*BASE, "--policy", "zero", *extra, "--out", str(tmp_path / "r.json")])
@@ -499,12 +641,15 @@ def test_limits_are_usage_errors(tmp_path, extra, words, capsys, no_work):
 
 
 @needs_meshes
-@pytest.mark.parametrize("extra, words", [
-    (["--hyperparameters", json.dumps({f"k{i}": i for i in range(250)})], "hyperparameters"),
-    (["--hyperparameters", json.dumps({"k" * 500: 1})], "hyperparameters"),
-    (["--training-env-steps", str(10**20)], "training_env_steps"),
-    (["--compute-notes", "x"], None),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "extra, words",
+    [
+        (["--hyperparameters", json.dumps({f"k{i}": i for i in range(250)})], "hyperparameters"),
+        (["--hyperparameters", json.dumps({"k" * 500: 1})], "hyperparameters"),
+        (["--training-env-steps", str(10**20)], "training_env_steps"),
+        (["--compute-notes", "x"], None),
+    ],
+)
 def test_result_limits_are_checked_before_the_evaluation(tmp_path, extra, words, capsys, no_work):
     if words is None:
         pytest.skip("control: a valid note passes the preview (checked by the other cases' refusals)")
@@ -515,9 +660,17 @@ def test_result_limits_are_checked_before_the_evaluation(tmp_path, extra, words,
 def test_point_clouds_are_bounded_everywhere():
     with pytest.raises(ValueError, match="num_points"):
         EvalSettings(observation="point_cloud", point_cloud={"num_points": 900_000_000})
-    card = dict(format="dexbench-policy-card/1", method_name="m", algorithm="a", loader="l", observation="point_cloud",
-                point_cloud={"num_points": 10**9}, env_id="DexRotate-cube-v2", env_kwargs={"collision": "coacd"},
-                training={"objects": ["cube"], "env_steps": 1, "seed": 0, "variant": "v"})  # fmt: skip
+    card = dict(
+        format="dexbench-policy-card/1",
+        method_name="m",
+        algorithm="a",
+        loader="l",
+        observation="point_cloud",
+        point_cloud={"num_points": 10**9},
+        env_id="DexRotate-cube-v2",
+        env_kwargs={"collision": "coacd"},
+        training={"objects": ["cube"], "env_steps": 1, "seed": 0, "variant": "v"},
+    )
     with pytest.raises(PolicyCardError, match="num_points"):
         PolicyCard.from_dict(card)
 
@@ -545,22 +698,32 @@ def test_huge_local_meshes_are_refused_before_reading(tmp_path, monkeypatch):
 
 
 # --------------------------------------------------------------------------------- injection, text
-@pytest.mark.parametrize("where, value", [
-    (("compute", "notes"), "a\u0085b"),
-    (("compute", "notes"), "rtl \u202eevil"),
-    (("evaluation", "command"), "dexbench eval\u2028--out x"),
-    (("evaluation", "command"), "zero\u200bwidth"),
-    (("method", "hyperparameters"), {"lr\u202e": 1}),
-    (("method", "hyperparameters"), {"note": "x\u009b31m"}),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "where, value",
+    [
+        (("compute", "notes"), "a\u0085b"),
+        (("compute", "notes"), "rtl \u202eevil"),
+        (("evaluation", "command"), "dexbench eval\u2028--out x"),
+        (("evaluation", "command"), "zero\u200bwidth"),
+        (("method", "hyperparameters"), {"lr\u202e": 1}),
+        (("method", "hyperparameters"), {"note": "x\u009b31m"}),
+    ],
+)
 def test_c1_bidi_and_separators_are_refused(where, value):
     doc = synthetic()
     doc[where[0]][where[1]] = value
     assert issues(doc), value
 
 
-@pytest.mark.parametrize("field, value", [("name", "www.evil.example"), ("algorithm", "https://evil.example/x"),
-                                          ("algorithm", "visit evil.com"), ("name", "mail me@evil.io")])
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("name", "www.evil.example"),
+        ("algorithm", "https://evil.example/x"),
+        ("algorithm", "visit evil.com"),
+        ("name", "mail me@evil.io"),
+    ],
+)
 def test_bare_urls_are_not_labels(field, value):
     doc = synthetic()
     doc["method"][field] = value
@@ -586,8 +749,9 @@ def test_fifo_entries_and_results_do_not_hang(tmp_path, capsys):
     root = _board(tmp_path)
     os.mkfifo(root / "entries" / "evil.json")
     done = []
-    worker = threading.Thread(target=lambda: done.append(_run(["leaderboard", "build", "--root", str(root)], capsys)),
-                              daemon=True)  # fmt: skip
+    worker = threading.Thread(
+        target=lambda: done.append(_run(["leaderboard", "build", "--root", str(root)], capsys)), daemon=True
+    )
     worker.start()
     worker.join(30)
     assert done and done[0][0] == 2 and "not a regular file" in done[0][2]
@@ -608,11 +772,14 @@ def test_a_hand_placed_duplicate_is_refused(tmp_path):
 
 
 # ------------------------------------------------------------------------ tracebacks, unclear errors
-@pytest.mark.parametrize("where, value", [
-    (("evaluation", "episodes_per_object"), 3.0),
-    (("evaluation", "max_steps"), 100.0),
-    (("runs", 0, "training_env_steps"), 5.0),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "where, value",
+    [
+        (("evaluation", "episodes_per_object"), 3.0),
+        (("evaluation", "max_steps"), 100.0),
+        (("runs", 0, "training_env_steps"), 5.0),
+    ],
+)
 def test_integers_written_as_floats_are_schema_errors(where, value, tmp_path, capsys):
     doc = synthetic()
     target = doc
@@ -630,8 +797,10 @@ def test_overflowing_numbers_are_parse_errors(text):
         parse_result(text)
 
 
-@pytest.mark.parametrize("stamp", ["2024-13-45T99:99:99+00:00", "1999-01-01T00:00:00+00:00",
-                                   "2999-01-01T00:00:00+00:00", "2024-01-01T00:00:00"])
+@pytest.mark.parametrize(
+    "stamp",
+    ["2024-13-45T99:99:99+00:00", "1999-01-01T00:00:00+00:00", "2999-01-01T00:00:00+00:00", "2024-01-01T00:00:00"],
+)
 def test_impossible_timestamps(stamp):
     doc = synthetic()
     doc["timestamp"] = stamp
@@ -643,14 +812,17 @@ class _ArrayRaises:
         raise RuntimeError("no array for you")
 
 
-@pytest.mark.parametrize("action, words", [
-    (_ArrayRaises(), "non-numeric"),
-    ([10**400] * 20, "too large"),
-    (np.ones(20) * (1 + 1j), "complex"),
-    ([1 + 0j] * 20, "complex"),
-    (np.ones(20, bool), "boolean"),
-    (["a"] * 20, "non-numeric"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "action, words",
+    [
+        (_ArrayRaises(), "non-numeric"),
+        ([10**400] * 20, "too large"),
+        (np.ones(20) * (1 + 1j), "complex"),
+        ([1 + 0j] * 20, "complex"),
+        (np.ones(20, bool), "boolean"),
+        (["a"] * 20, "non-numeric"),
+    ],
+)
 def test_bad_actions_are_policy_errors(action, words):
     with pytest.raises(PolicyError, match=words):
         checked_action("p", action, (20,))
@@ -669,7 +841,8 @@ def test_malformed_asset_source_names_the_variable(monkeypatch, value):
     from dexbench_assets.source import asset_source
 
     monkeypatch.setenv("DEXBENCH_ASSET_SOURCE", value) if "\x00" not in value else monkeypatch.setattr(
-        "os.environ", {**os.environ, "DEXBENCH_ASSET_SOURCE": value})  # fmt: skip
+        "os.environ", {**os.environ, "DEXBENCH_ASSET_SOURCE": value}
+    )
     with pytest.raises(AssetError, match="DEXBENCH_ASSET_SOURCE") as info:
         asset_source()
     assert "\n" not in str(info.value)
@@ -773,11 +946,22 @@ def test_assets_add_refuses_an_existing_name(tmp_path, monkeypatch, capsys):
 def test_a_stale_registry_entry_warns_once_in_one_line(tmp_path):
     home = tmp_path / "home"
     home.mkdir()
-    (home / "custom_objects.json").write_text(json.dumps({"format": "dexbench-custom-objects/1", "objects": {
-        "gone": {"mesh": str(tmp_path / "missing.stl"), "geom_euler": [0, 0, 0]}}}))  # fmt: skip
+    (home / "custom_objects.json").write_text(
+        json.dumps(
+            {
+                "format": "dexbench-custom-objects/1",
+                "objects": {"gone": {"mesh": str(tmp_path / "missing.stl"), "geom_euler": [0, 0, 0]}},
+            }
+        )
+    )
     env = {**os.environ, "DEXBENCH_HOME": str(home), "PYTHONPATH": str(REPO)}
-    proc = subprocess.run([sys.executable, "-c", "import dexbench; dexbench.register_persisted()"], env=env,
-                          capture_output=True, text=True, timeout=120)  # fmt: skip
+    proc = subprocess.run(
+        [sys.executable, "-c", "import dexbench; dexbench.register_persisted()"],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     lines = [line for line in proc.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and "gone" in lines[0], proc.stderr
 

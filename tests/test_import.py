@@ -48,8 +48,13 @@ def test_import_writes_nothing_and_loads_no_heavy_module(tmp_path):
 
 @pytest.mark.parametrize(
     "registry",
-    ['{"objects": {"bad\\nname": {"mesh": "/nope.stl"}}}', "[1, 2, 3]", "not json at all", '{"objects": 5}',
-     '{"objects": ' + "[" * 100_000 + "]" * 100_000 + "}"],
+    [
+        '{"objects": {"bad\\nname": {"mesh": "/nope.stl"}}}',
+        "[1, 2, 3]",
+        "not json at all",
+        '{"objects": 5}',
+        '{"objects": ' + "[" * 100_000 + "]" * 100_000 + "}",
+    ],
     ids=["bad-name", "a-list", "not-json", "objects-not-a-mapping", "nested-too-deep"],
 )
 def test_import_ignores_a_bad_custom_registry(tmp_path, registry):

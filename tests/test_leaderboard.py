@@ -24,14 +24,23 @@ OBJECTS = ["cube", "mug"]
 
 @pytest.fixture(scope="module")
 def per_object():
-    return {"zero": evaluate("zero", OBJECTS, SETTINGS), "random": evaluate(["random", "random"], OBJECTS, SETTINGS),
-            "scripted_policy:make": evaluate("scripted_policy:make", OBJECTS, SETTINGS)}
+    return {
+        "zero": evaluate("zero", OBJECTS, SETTINGS),
+        "random": evaluate(["random", "random"], OBJECTS, SETTINGS),
+        "scripted_policy:make": evaluate("scripted_policy:make", OBJECTS, SETTINGS),
+    }
 
 
 def _write(tmp_path, per_object, name, policy="zero", split="custom", settings=SETTINGS):
     runs = [RunRecord(policy=policy) for _ in per_object[policy][0]["runs"]]
-    doc = build_result(per_object[policy], settings, split=split, method=MethodInfo(name=name, algorithm=policy),
-                       runs=runs, command="pytest")  # fmt: skip
+    doc = build_result(
+        per_object[policy],
+        settings,
+        split=split,
+        method=MethodInfo(name=name, algorithm=policy),
+        runs=runs,
+        command="pytest",
+    )
     path = tmp_path / f"{name.replace(' ', '_')}-{split}.json"
     path.write_text(json.dumps(doc))
     return path
@@ -67,8 +76,9 @@ def test_submit_refuses_invalid_and_duplicates(tmp_path, root, per_object, capsy
     (tmp_path / "broken.json").write_text(json.dumps(broken))
     with pytest.raises(ResultValidationError, match=r"\$\.results\[0\]\.runs"):
         submit(tmp_path / "broken.json", root / "entries")
-    assert [p.name for p in (root / "entries").iterdir()] == ["zero--custom-" + p.name.split("custom-")[1]
-                                                              for p in (root / "entries").iterdir()]  # fmt: skip
+    assert [p.name for p in (root / "entries").iterdir()] == [
+        "zero--custom-" + p.name.split("custom-")[1] for p in (root / "entries").iterdir()
+    ]
     assert len(list((root / "entries").iterdir())) == 1
 
 
@@ -80,8 +90,7 @@ def test_build_ranks_only_default_protocol_splits(tmp_path, root, per_object, mo
     monkeypatch.undo()
     _no_split_rule(monkeypatch)
     # convex_hull collision is not the benchmark's default: unranked (and named apart).
-    target = submit(_write(tmp_path, per_object, "hull", policy="scripted_policy:make", split="test"),
-                    root / "entries")
+    target = submit(_write(tmp_path, per_object, "hull", policy="scripted_policy:make", split="test"), root / "entries")
     assert "unranked" in target.name
     monkeypatch.setattr("dexbench.eval.leaderboard.is_default_protocol", lambda *a: True)
     table = build_table(root / "entries")
@@ -118,11 +127,14 @@ def test_forged_fields_never_reach_the_table(tmp_path, root, per_object, monkeyp
     assert "<script>" not in table and "\n| 1 | forged" not in table
 
 
-@pytest.mark.parametrize("argv", [
-    ["leaderboard", "build", "--root", "/nonexistent/leaderboard"],
-    ["leaderboard", "submit", "x.json", "--root", "/nonexistent/leaderboard"],
-    ["leaderboard", "build"],  # run outside a checkout: no ./leaderboard
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["leaderboard", "build", "--root", "/nonexistent/leaderboard"],
+        ["leaderboard", "submit", "x.json", "--root", "/nonexistent/leaderboard"],
+        ["leaderboard", "build"],  # run outside a checkout: no ./leaderboard
+    ],
+)
 def test_missing_root_is_an_error(tmp_path, argv):
     out = subprocess.run([sys.executable, "-m", "dexbench.cli", *argv], capture_output=True, text=True, cwd=tmp_path)
     assert out.returncode == 2 and "Traceback" not in out.stderr and "--root" in out.stderr
@@ -148,7 +160,8 @@ def test_one_table_per_task_and_track(tmp_path, root, per_object, monkeypatch):
         for track in TRACKS:
             assert (f"## {table_title(family, track)}" in empty) == track_offers(track, family)
             assert (f"No entries yet for the {family} task on the {track} track." in empty) == track_offers(
-                track, family)  # fmt: skip
+                track, family
+            )
     assert f"## {table_title('rotate', 'lite')}" in empty and not track_offers("lite", "reorient")
     assert empty.index("DexRotate") < empty.index("DexReorient")  # in the order of TASKS
     _no_split_rule(monkeypatch)
@@ -217,8 +230,10 @@ def test_the_probability_of_improvement_pairs_objects_by_name():
     from dexbench.eval.tables import improvement_table
 
     entries = Path(__file__).resolve().parents[1] / "leaderboard" / "entries"
-    docs = [load_result(entries / f"{name}--lite-v1-test.json")
-            for name in ("vanilla-multi-task-ddpg-her", "geometry-aware-multi-task-clean-ddpg-her")]  # fmt: skip
+    docs = [
+        load_result(entries / f"{name}--lite-v1-test.json")
+        for name in ("vanilla-multi-task-ddpg-her", "geometry-aware-multi-task-clean-ddpg-her")
+    ]
     rows = [{"method": d["method"], "splits": {"test": d}} for d in docs]
     shuffled = copy.deepcopy(docs[1])
     shuffled["results"] = shuffled["results"][::-1]

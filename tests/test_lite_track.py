@@ -30,12 +30,17 @@ def test_lite_definition_is_frozen():
     assert spec.training_objects == LITE_TRAIN_OBJECTS and spec.max_training_env_steps == 500_000
     assert spec.tasks == ("rotate",) and spec.ranked_splits == ("test", "lite") and spec.version == 2
     assert (spec.episodes, spec.max_steps, spec.env_kwargs) == (5, 100, LITE2_ENV_KWARGS)
-    assert LITE2_ENV_KWARGS == {"collision": "convex_hull", "config": {
-        "init_yaw_range": [0.0, 0.0], "goal_yaw_range": [0.4, 0.8], "goal_mode": "relative_either_way"}}
+    assert LITE2_ENV_KWARGS == {
+        "collision": "convex_hull",
+        "config": {"init_yaw_range": [0.0, 0.0], "goal_yaw_range": [0.4, 0.8], "goal_mode": "relative_either_way"},
+    }
     (v1,) = spec.past
     assert (v1.version, v1.max_training_env_steps) == (1, 100_000)
-    assert v1.env_kwargs == LITE_ENV_KWARGS == {
-        "collision": "convex_hull", "config": {"init_yaw_range": [0.0, 0.0], "goal_yaw_range": [0.3, 0.5]}}
+    assert (
+        v1.env_kwargs
+        == LITE_ENV_KWARGS
+        == {"collision": "convex_hull", "config": {"init_yaw_range": [0.0, 0.0], "goal_yaw_range": [0.3, 0.5]}}
+    )
 
 
 def test_tracks_are_frozen_values():
@@ -87,8 +92,27 @@ def test_eval_refuses_what_breaks_the_track_before_any_work(tmp_path, capsys, ex
 @pytest.mark.needs_meshes
 def test_eval_on_the_lite_track_takes_its_settings(tmp_path, capsys):
     out = tmp_path / "r.json"
-    assert main(["eval", "--policy", "random", "--track", "lite", "--objects", "can", "--episodes", "1",
-                 "--max-steps", "3", "--out", str(out), "--quiet"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "eval",
+                "--policy",
+                "random",
+                "--track",
+                "lite",
+                "--objects",
+                "can",
+                "--episodes",
+                "1",
+                "--max-steps",
+                "3",
+                "--out",
+                str(out),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     doc = load_result(out)
     assert doc["track"] == "lite" and doc["evaluation"]["env_kwargs"] == LITE2_ENV_KWARGS
     assert "track lite" in capsys.readouterr().err and not is_ranked(doc)  # a custom list, 1 episode
@@ -98,8 +122,12 @@ def _lite_entries() -> dict[str, dict]:
     return {p.name: load_result(p) for p in sorted(ENTRIES.glob("*.json")) if load_result(p).get("track") == "lite"}
 
 
-V1_METHODS = {"random", "vanilla multi-task (DDPG+HER)", "geometry-aware multi-task (DDPG+HER)",
-              "geometry-aware multi-task clean (DDPG+HER)"}  # fmt: skip
+V1_METHODS = {
+    "random",
+    "vanilla multi-task (DDPG+HER)",
+    "geometry-aware multi-task (DDPG+HER)",
+    "geometry-aware multi-task clean (DDPG+HER)",
+}
 
 
 def _v1_entries() -> dict[str, dict]:
@@ -151,8 +179,23 @@ def rescore_exactly(tmp_path, name: str, doc: dict, n_objects: int) -> None:
     run = doc["runs"][0]
     objects = [r["object"] for r in doc["results"]][:n_objects]
     out = tmp_path / "rescore.json"
-    assert main(["eval", "--policy", str(ROOT / Path(run["policy"]).parent), "--track", "lite", "--objects",
-                 *objects, "--out", str(out), "--quiet"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "eval",
+                "--policy",
+                str(ROOT / Path(run["policy"]).parent),
+                "--track",
+                "lite",
+                "--objects",
+                *objects,
+                "--out",
+                str(out),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     again = {r["object"]: r["runs"][0] for r in load_result(out)["results"]}
     for entry in doc["results"][:n_objects]:
         committed = {k: v for k, v in entry["runs"][0].items() if k != "run"}
@@ -162,8 +205,11 @@ def rescore_exactly(tmp_path, name: str, doc: dict, n_objects: int) -> None:
 @pytest.mark.needs_meshes
 def test_a_committed_checkpoint_rescores_exactly(tmp_path):
     """A Lite v1 reference checkpoint on three held-out objects (read under the track's version 2: its card's)."""
-    name, doc = next((n, d) for n, d in _v1_entries().items()
-                     if d["method"]["name"].startswith("vanilla") and d["task"]["split"] == "test")  # fmt: skip
+    name, doc = next(
+        (n, d)
+        for n, d in _v1_entries().items()
+        if d["method"]["name"].startswith("vanilla") and d["task"]["split"] == "test"
+    )
     rescore_exactly(tmp_path, name, doc, 3)
 
 
@@ -200,8 +246,12 @@ def test_the_python_api_takes_a_checkpoint_folder():
 # ------------------------------------------------------------------------------ the current version's references
 CHECKPOINTS_V2 = ROOT / "leaderboard" / "checkpoints" / "lite-v2"
 #: The Lite v2 reference methods committed so far (the quirks variant's runs join them as they finish).
-V2_METHODS = {"random", "vanilla multi-task (DDPG+HER)", "geometry-aware multi-task clean (DDPG+HER)",
-              "architecture control (DDPG+HER)"}  # fmt: skip
+V2_METHODS = {
+    "random",
+    "vanilla multi-task (DDPG+HER)",
+    "geometry-aware multi-task clean (DDPG+HER)",
+    "architecture control (DDPG+HER)",
+}
 
 
 def _v2_entries() -> dict[str, dict]:

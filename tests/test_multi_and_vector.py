@@ -108,8 +108,9 @@ def test_make_vec_assignment_and_determinism(vectorization):
 
 def test_make_vec_batched_equals_sync():
     def run(vectorization):
-        envs = make_vec(["cube", "mug"], 2, vectorization=vectorization, seed=1, collision="convex_hull",
-                        max_episode_steps=4)  # fmt: skip
+        envs = make_vec(
+            ["cube", "mug"], 2, vectorization=vectorization, seed=1, collision="convex_hull", max_episode_steps=4
+        )
         out = [envs.reset(seed=1)[0]["observation"]]
         for t in range(6):
             out.append(envs.step(np.random.default_rng(t).uniform(-1, 1, (2, 20)))[0]["observation"])
@@ -124,16 +125,25 @@ def test_make_vec_batched_equals_sync():
 
 
 def test_make_vec_batched_point_cloud_wrapper():
-    envs = make_vec(["cube", "dice"], vectorization="batched", collision="convex_hull", nthread=2,
-                    wrappers=[functools.partial(BatchedPointCloudObservation, num_points=32)])  # fmt: skip
+    envs = make_vec(
+        ["cube", "dice"],
+        vectorization="batched",
+        collision="convex_hull",
+        nthread=2,
+        wrappers=[functools.partial(BatchedPointCloudObservation, num_points=32)],
+    )
     obs, _ = envs.reset(seed=0)
     assert obs["point_cloud"].shape == (2, 32, 6) and obs["goal_point_cloud"].dtype == np.float32
     envs.close()
 
 
 def test_make_vec_with_point_cloud_wrapper():
-    envs = make_vec(["cube", "dice"], vectorization="sync", collision="convex_hull",
-                    wrappers=[functools.partial(PointCloudObservation, num_points=32)])  # fmt: skip
+    envs = make_vec(
+        ["cube", "dice"],
+        vectorization="sync",
+        collision="convex_hull",
+        wrappers=[functools.partial(PointCloudObservation, num_points=32)],
+    )
     obs, _ = envs.reset(seed=0)
     assert obs["point_cloud"].shape == (2, 32, 6) and obs["goal_point_cloud"].dtype == np.float32
     envs.close()
@@ -152,8 +162,9 @@ def test_make_sb3_vec_env(vectorization):
 
 def test_sb3_batched_matches_dummy_vec_env_across_episode_ends():
     def run(vectorization):
-        vec = make_sb3_vec_env(["cube", "mug"], 2, vectorization=vectorization, seed=4, collision="convex_hull",
-                               max_episode_steps=3)  # fmt: skip
+        vec = make_sb3_vec_env(
+            ["cube", "mug"], 2, vectorization=vectorization, seed=4, collision="convex_hull", max_episode_steps=3
+        )
         trace = [vec.reset()["observation"]]
         for t in range(7):
             obs, rewards, dones, infos = vec.step(np.random.default_rng(t).uniform(-1, 1, (2, 20)))
@@ -172,10 +183,26 @@ def test_her_round_trip_on_batched_sb3_env():
     """DDPG + HerReplayBuffer on the batched adapter: relabelled rewards come from the env's compute_reward."""
     from stable_baselines3 import DDPG, HerReplayBuffer
 
-    vec = make_sb3_vec_env(["cube", "mug"], 2, vectorization="batched", seed=0, collision="convex_hull",
-                           reward_type="dense", max_episode_steps=10, nthread=2)  # fmt: skip
-    model = DDPG("MultiInputPolicy", vec, replay_buffer_class=HerReplayBuffer, learning_starts=60, batch_size=32,
-                 policy_kwargs={"net_arch": [32, 32]}, seed=0, device="cpu")  # fmt: skip
+    vec = make_sb3_vec_env(
+        ["cube", "mug"],
+        2,
+        vectorization="batched",
+        seed=0,
+        collision="convex_hull",
+        reward_type="dense",
+        max_episode_steps=10,
+        nthread=2,
+    )
+    model = DDPG(
+        "MultiInputPolicy",
+        vec,
+        replay_buffer_class=HerReplayBuffer,
+        learning_starts=60,
+        batch_size=32,
+        policy_kwargs={"net_arch": [32, 32]},
+        seed=0,
+        device="cpu",
+    )
     model.learn(300)
     buffer = model.replay_buffer
     assert buffer.n_envs == 2 and buffer.ep_length[: buffer.pos].max() == 10
@@ -196,17 +223,21 @@ def test_a_cold_cache_is_prepared_when_the_env_is_made(tmp_path):
     import subprocess
     import sys
 
-    code = ("import gymnasium as gym, dexbench\n"
-            "env = gym.make('DexRotate-Test-v2', collision='convex_hull')\n"
-            "from dexbench_assets.cache import cached_asset\n"
-            "from dexbench_assets.params import PipelineParams\n"
-            "print(all(cached_asset(dexbench.get_object(n).mesh_request(), PipelineParams(collision='convex_hull'))"
-            " is not None for n in dexbench.TEST_OBJECTS))\n")  # fmt: skip
+    code = (
+        "import gymnasium as gym, dexbench\n"
+        "env = gym.make('DexRotate-Test-v2', collision='convex_hull')\n"
+        "from dexbench_assets.cache import cached_asset\n"
+        "from dexbench_assets.params import PipelineParams\n"
+        "print(all(cached_asset(dexbench.get_object(n).mesh_request(), PipelineParams(collision='convex_hull'))"
+        " is not None for n in dexbench.TEST_OBJECTS))\n"
+    )
     env = dict(os.environ, DEXBENCH_HOME=str(tmp_path / "home"))
     cold = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600)
     assert cold.returncode == 0, cold.stderr
     assert cold.stdout.strip().endswith("True")  # every object prepared by make, before any reset
-    assert ("29 of 29 objects have no prepared convex_hull geometry yet; preparing them now; ahead of time, on every "
-            "core: dexbench assets prepare --split test --collision convex_hull --jobs N") in cold.stderr
+    assert (
+        "29 of 29 objects have no prepared convex_hull geometry yet; preparing them now; ahead of time, on every "
+        "core: dexbench assets prepare --split test --collision convex_hull --jobs N"
+    ) in cold.stderr
     warm = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600)
     assert warm.returncode == 0 and "no prepared" not in warm.stderr

@@ -55,8 +55,9 @@ def test_batched_clouds_equal_the_single_wrappers_and_object_draws_can_be_shared
     from dexbench.vector import BatchedPointCloudObservation, make_vec
 
     names = ["cube", "mug"]  # sub-envs: cube, cube, mug, mug
-    vec = BatchedPointCloudObservation(make_vec(names, num_envs=4, vectorization="batched", collision="convex_hull"),
-                                       ORIGINAL)  # fmt: skip
+    vec = BatchedPointCloudObservation(
+        make_vec(names, num_envs=4, vectorization="batched", collision="convex_hull"), ORIGINAL
+    )
     obs, _ = vec.reset(seed=5)
     single = PointCloudObservation(DexRotateEnv("cube", collision="convex_hull"), ORIGINAL)
     one, _ = single.reset(seed=5)
@@ -78,8 +79,9 @@ def test_training_batches_use_per_cloud_normalisation_and_two_draws_per_transiti
     from baselines.clouds import CloudPoser, make_settings
 
     settings = make_settings(32, "original")
-    assert settings == PointCloudSettings(num_points=32, sampling="vertices", vertex_normals="original",
-                                          normalization="cloud")  # fmt: skip
+    assert settings == PointCloudSettings(
+        num_points=32, sampling="vertices", vertex_normals="original", normalization="cloud"
+    )
     poser = CloudPoser(["mug", "cube"], settings, "convex_hull", th.device("cpu"))
     body = poser.draw(np.array([0, 1, 0])).numpy().astype(np.float64)
     np.testing.assert_allclose(body[..., :3].mean(axis=1), 0.0, atol=1e-6)
@@ -108,8 +110,14 @@ def test_pretraining_balances_classes_and_replays_worker_streams():
 def test_pretraining_scheduler_order(before, halved_at, tmp_path):
     from baselines.pointnet import EncoderConfig, pretrain
 
-    config = EncoderConfig(epochs=6, samples_per_epoch=16, batch_size=8, num_points=8, eval_samples_per_object=2,
-                           scheduler_before_epoch=before)  # fmt: skip
+    config = EncoderConfig(
+        epochs=6,
+        samples_per_epoch=16,
+        batch_size=8,
+        num_points=8,
+        eval_samples_per_object=2,
+        scheduler_before_epoch=before,
+    )
     th.set_num_threads(1)
     _, metrics = pretrain(["cube", "mug"], [], tmp_path, config, collision="convex_hull", log=lambda _: None)
     lrs = [row["lr"] for row in metrics["history"]]
@@ -122,8 +130,7 @@ def test_an_encoder_of_other_clouds_is_refused(tmp_path):
     from baselines.train import load_encoder_into, make_model, make_vec_env
 
     config = BUDGETS["smoke"].configs["geometry"].replace(hidden=(16,), num_points=8)
-    encoder_config = EncoderConfig(epochs=1, samples_per_epoch=4, batch_size=4, num_points=8,
-                                   eval_samples_per_object=1)  # fmt: skip
+    encoder_config = EncoderConfig(epochs=1, samples_per_epoch=4, batch_size=4, num_points=8, eval_samples_per_object=1)
     path, _ = pretrain(["cube"], [], tmp_path, encoder_config, collision="convex_hull", log=lambda _: None)
     from baselines.clouds import run_settings
 
@@ -148,17 +155,49 @@ def test_a_geometry_run_on_the_originals_clouds_trains_and_evaluates_on_them(tmp
 
     th.set_num_threads(1)
     objects = ["cube", "mug"]
-    encoder, _ = pretrain(objects, [], tmp_path / "encoder", EncoderConfig(epochs=1, samples_per_epoch=8,
-                          batch_size=4, num_points=8, eval_samples_per_object=1), collision="convex_hull",
-                          log=lambda _: None)  # fmt: skip
-    config = BUDGETS["smoke"].configs["geometry"].replace(num_envs=2, rollouts_per_cycle=2, total_env_steps=400,
-                                                          num_points=8, hidden=(16,), clouds="original")  # fmt: skip
-    model = train("geometry", tmp_path / "run", objects=objects, config=config, encoder=encoder, progress=False,
-                  log=lambda _: None)  # fmt: skip
+    encoder, _ = pretrain(
+        objects,
+        [],
+        tmp_path / "encoder",
+        EncoderConfig(epochs=1, samples_per_epoch=8, batch_size=4, num_points=8, eval_samples_per_object=1),
+        collision="convex_hull",
+        log=lambda _: None,
+    )
+    config = (
+        BUDGETS["smoke"]
+        .configs["geometry"]
+        .replace(num_envs=2, rollouts_per_cycle=2, total_env_steps=400, num_points=8, hidden=(16,), clouds="original")
+    )
+    model = train(
+        "geometry",
+        tmp_path / "run",
+        objects=objects,
+        config=config,
+        encoder=encoder,
+        progress=False,
+        log=lambda _: None,
+    )
     card = json.loads((tmp_path / "run" / "dexbench_policy.json").read_text())
     assert card["point_cloud"]["normalization"] == "cloud" and card["point_cloud"]["sampling"] == "vertices"
     out = tmp_path / "result.json"
-    assert main(["eval", "--policy", str(model.parent / "policy"), "--objects", "cube", "--episodes", "1",
-                 "--max-steps", "3", "--out", str(out), "--quiet"]) == 0  # fmt: skip (the weights-only checkpoint)
+    assert (
+        main(
+            [
+                "eval",
+                "--policy",
+                str(model.parent / "policy"),
+                "--objects",
+                "cube",
+                "--episodes",
+                "1",
+                "--max-steps",
+                "3",
+                "--out",
+                str(out),
+                "--quiet",
+            ]
+        )
+        == 0
+    )  # fmt: skip (the weights-only checkpoint)
     result = json.loads(out.read_text())
     assert result["evaluation"]["point_cloud"] == card["point_cloud"]  # the card's clouds, normalisation included

@@ -304,8 +304,9 @@ def dists(tmp_path_factory) -> dict[str, Path]:
             shutil.copytree(REPO / name, src / name, ignore=junk)
         elif (REPO / name).is_file():
             shutil.copy2(REPO / name, src / name)
-    run = subprocess.run([sys.executable, "-m", "build", "--outdir", str(out), str(src)],
-                         capture_output=True, text=True, timeout=600)  # fmt: skip
+    run = subprocess.run(
+        [sys.executable, "-m", "build", "--outdir", str(out), str(src)], capture_output=True, text=True, timeout=600
+    )
     assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:]
     return {"wheel": next(out.glob("*.whl")), "sdist": next(out.glob("*.tar.gz"))}
 
@@ -354,10 +355,13 @@ def test_wheel_metadata(dists):
     assert meta.get_all("Project-URL") and meta.get_all("Classifier")
     entry_points = wheel.read(f"{info}/entry_points.txt").decode()
     expected = [
-        "[console_scripts]", "dexbench = dexbench.cli:main",
-        "[dexbench.commands]", "train = baselines.cli:register",
-        "[dexbench.policy_loaders]", "dexddpg = baselines.policy_loader:load",
-    ]  # fmt: skip
+        "[console_scripts]",
+        "dexbench = dexbench.cli:main",
+        "[dexbench.commands]",
+        "train = baselines.cli:register",
+        "[dexbench.policy_loaders]",
+        "dexddpg = baselines.policy_loader:load",
+    ]
     missing = [line for line in expected if line not in entry_points.splitlines()]
     assert not missing, f"entry_points.txt lacks {missing}:\n{entry_points}"
     assert f"{info}/licenses/LICENSE" in wheel.namelist()
@@ -366,8 +370,14 @@ def test_wheel_metadata(dists):
 def test_sdist_contents(dists):
     root = f"dexbench-{_version()}"
     names = set(tarfile.open(dists["sdist"]).getnames())
-    for required in ("pyproject.toml", "README.md", "LICENSE", "dexbench/_version.py", "dexbench_assets/README.md",
-                     *(_wheel_path(*r) for r in opened_resources())):  # fmt: skip
+    for required in (
+        "pyproject.toml",
+        "README.md",
+        "LICENSE",
+        "dexbench/_version.py",
+        "dexbench_assets/README.md",
+        *(_wheel_path(*r) for r in opened_resources()),
+    ):
         assert f"{root}/{required}" in names, required
     assert not [n for n in names if n.startswith(f"{root}/tests/")], "a partial test suite in the sdist (MANIFEST.in)"
     junk = [n for n in names if re.search(r"(^|/)(\.ci-venv|\.venv|__pycache__|runs|results)(/|$)|\.(stl|obj|pyc)$", n)]

@@ -122,8 +122,10 @@ def test_past_versions_pickle_with_their_version():
     env = _make("DexRotate-mug-v1", collision="convex_hull").unwrapped
     env.reset(seed=0)
     copy = pickle.loads(pickle.dumps(env))
-    assert copy.version == 1 and copy.model.body_mass[copy.model.body("object").id] == env.model.body_mass[
-        env.model.body("object").id]  # fmt: skip
+    assert (
+        copy.version == 1
+        and copy.model.body_mass[copy.model.body("object").id] == env.model.body_mass[env.model.body("object").id]
+    )
 
 
 @pytest.mark.coacd

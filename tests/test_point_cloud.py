@@ -53,8 +53,11 @@ def test_spaces_dtypes_and_space_not_mutated():
     assert space["goal_point_cloud"].shape == (128, 6)
     obs, _ = wrapped.reset(seed=0)
     assert space.contains(obs)
-    small = PointCloudObservation(gym.make(env_id("cube"), collision="convex_hull"),
-                                  PointCloudSettings(num_points=16, normals=False), goal_cloud=False)  # fmt: skip
+    small = PointCloudObservation(
+        gym.make(env_id("cube"), collision="convex_hull"),
+        PointCloudSettings(num_points=16, normals=False),
+        goal_cloud=False,
+    )
     obs, _ = small.reset(seed=0)
     assert obs["point_cloud"].shape == (16, 3) and "goal_point_cloud" not in obs
     with pytest.raises(ValueError, match="sampling"):
@@ -65,8 +68,9 @@ def test_spaces_dtypes_and_space_not_mutated():
     assert wrapped.spec.to_json()
 
 
-@pytest.mark.parametrize(("name", "sampling"), [("bleach_cleanser", "surface"), ("knife", "surface"),
-                                                ("mug", "vertices")])  # fmt: skip
+@pytest.mark.parametrize(
+    ("name", "sampling"), [("bleach_cleanser", "surface"), ("knife", "surface"), ("mug", "vertices")]
+)
 def test_points_lie_on_the_posed_mesh_with_consistent_normals(name, sampling):
     env = PointCloudObservation(DexRotateEnv(name, collision="convex_hull"), sampling=sampling)
     obs, _ = env.reset(seed=1)
@@ -108,8 +112,9 @@ def test_fixed_goal_pose_shows_the_draw_in_the_body_frame_and_batches_bit_for_bi
     cur, goal = obs["point_cloud"].astype(np.float64), obs["goal_point_cloud"].astype(np.float64)
     np.testing.assert_allclose(cur[:, :3] @ back.T, goal[:, :3], atol=1e-5)
     np.testing.assert_allclose(cur[:, 3:] @ back.T, goal[:, 3:], atol=1e-5)
-    venv = BatchedPointCloudObservation(DexRotateVectorEnv(1, object_name="power_drill", collision="convex_hull"),
-                                        settings)  # fmt: skip
+    venv = BatchedPointCloudObservation(
+        DexRotateVectorEnv(1, object_name="power_drill", collision="convex_hull"), settings
+    )
     single, _ = env.reset(seed=5)
     batched, _ = venv.reset(seed=5)
     for key in ("point_cloud", "goal_point_cloud"):
@@ -137,8 +142,9 @@ def test_seeded_draws_and_resampling_every_step():
 
 
 def test_multi_object_env_switches_pool():
-    env = PointCloudObservation(DexRotateMultiEnv(["cube", "knife"], collision="convex_hull",
-                                                  object_sampling="round_robin"))  # fmt: skip
+    env = PointCloudObservation(
+        DexRotateMultiEnv(["cube", "knife"], collision="convex_hull", object_sampling="round_robin")
+    )
     for i in range(2):
         obs, info = env.reset(seed=0 if i == 0 else None)
         mesh = _world_visual_mesh(env.unwrapped)
@@ -154,12 +160,14 @@ def test_her_replay_buffer_round_trip():
     from stable_baselines3.her import HerReplayBuffer
 
     def make():
-        return PointCloudObservation(gym.make(env_id("cube"), collision="convex_hull", max_episode_steps=6),
-                                     num_points=32)  # fmt: skip
+        return PointCloudObservation(
+            gym.make(env_id("cube"), collision="convex_hull", max_episode_steps=6), num_points=32
+        )
 
     vec = DummyVecEnv([make])
-    buf = HerReplayBuffer(500, vec.observation_space, vec.action_space, env=vec, n_sampled_goal=4,
-                          goal_selection_strategy="future")  # fmt: skip
+    buf = HerReplayBuffer(
+        500, vec.observation_space, vec.action_space, env=vec, n_sampled_goal=4, goal_selection_strategy="future"
+    )
     vec.seed(0)
     np.random.seed(0)  # SB3's buffer samples with numpy's global generator
     rng = np.random.default_rng(0)
@@ -176,8 +184,12 @@ def test_her_replay_buffer_round_trip():
     batch = buf.sample(64)
     assert batch.observations["point_cloud"].shape == (64, 32, 6)
     assert batch.next_observations["goal_point_cloud"].shape == (64, 32, 6)
-    expected = vec.env_method("compute_reward", batch.next_observations["achieved_goal"].numpy(),
-                              batch.observations["desired_goal"].numpy(), None)[0]  # fmt: skip
+    expected = vec.env_method(
+        "compute_reward",
+        batch.next_observations["achieved_goal"].numpy(),
+        batch.observations["desired_goal"].numpy(),
+        None,
+    )[0]
     np.testing.assert_allclose(batch.rewards.numpy().ravel(), expected)
 
 
@@ -207,8 +219,13 @@ def test_pools_need_no_compiled_scene(tmp_path):
         "                  'dexbench.scene_cache' in sys.modules]))"
     )
     repo = Path(__file__).resolve().parents[1]
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
-                         env=dict(os.environ, PYTHONPATH=str(repo)))  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        check=True,
+        env=dict(os.environ, PYTHONPATH=str(repo)),
+    )
     points, mass, scene_loaded, models_loaded = json.loads(out.stdout.strip().splitlines()[-1])
     assert points == 16384 and mass > 0
     assert not scene_loaded and not models_loaded
@@ -220,10 +237,16 @@ def test_point_cloud_settings_contract():
     assert default.channels == 6 and PointCloudSettings(normals=False).channels == 3
     assert PointCloudSettings.from_dict(default.to_dict()) == default
     assert PointCloudSettings.from_dict({"num_points": 16}).num_points == 16
-    for bad, err in [({"num_points": 0}, ValueError), ({"num_points": 2**40}, ValueError),
-                     ({"num_points": 2.5}, TypeError), ({"goal_pose": "sideways"}, ValueError),
-                     ({"num_points": True}, TypeError), ({"sampling": "poisson"}, ValueError),
-                     ({"normals": "yes"}, TypeError), ({"channels": 6}, TypeError)]:  # fmt: skip
+    for bad, err in [
+        ({"num_points": 0}, ValueError),
+        ({"num_points": 2**40}, ValueError),
+        ({"num_points": 2.5}, TypeError),
+        ({"goal_pose": "sideways"}, ValueError),
+        ({"num_points": True}, TypeError),
+        ({"sampling": "poisson"}, ValueError),
+        ({"normals": "yes"}, TypeError),
+        ({"channels": 6}, TypeError),
+    ]:
         with pytest.raises(err, match="PointCloudSettings"):
             PointCloudSettings.from_dict(bad)
     env = PointCloudObservation(DexRotateEnv("cube", collision="convex_hull"), {"num_points": 8, "normals": False})
@@ -233,7 +256,10 @@ def test_point_cloud_settings_contract():
 
 # ------------------------------------------------------------------- vertex normals: the original engine's rule
 _NORMALS_RESULT = (
-    __import__("pathlib").Path(__file__).resolve().parents[1] / "benchmarks" / "fidelity" / "results"
+    __import__("pathlib").Path(__file__).resolve().parents[1]
+    / "benchmarks"
+    / "fidelity"
+    / "results"
     / "vertex_normals.json"
 )
 

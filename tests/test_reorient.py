@@ -34,12 +34,14 @@ def _gym_sample_goal_rotation(np_random):
 def _gym_quat_mul(q0, q1):
     w0, x0, y0, z0 = q0
     w1, x1, y1, z1 = q1
-    return np.array([
-        w0 * w1 - x0 * x1 - y0 * y1 - z0 * z1,
-        w0 * x1 + x0 * w1 + y0 * z1 - z0 * y1,
-        w0 * y1 + y0 * w1 + z0 * x1 - x0 * z1,
-        w0 * z1 + z0 * w1 + x0 * y1 - y0 * x1,
-    ])  # fmt: skip
+    return np.array(
+        [
+            w0 * w1 - x0 * x1 - y0 * y1 - z0 * z1,
+            w0 * x1 + x0 * w1 + y0 * z1 - z0 * y1,
+            w0 * y1 + y0 * w1 + z0 * x1 - x0 * z1,
+            w0 * z1 + z0 * w1 + x0 * y1 - y0 * x1,
+        ]
+    )
 
 
 IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
@@ -152,8 +154,13 @@ def test_every_reorient_id_makes_with_the_reorient_config():
 
 
 def test_vector_env_matches_single_envs_bit_for_bit():
-    vec = gym.make_vec(dexbench.env_id("cube", "reorient"), num_envs=3, vectorization_mode="vector_entry_point",
-                       collision="convex_hull", nthread=2)  # fmt: skip
+    vec = gym.make_vec(
+        dexbench.env_id("cube", "reorient"),
+        num_envs=3,
+        vectorization_mode="vector_entry_point",
+        collision="convex_hull",
+        nthread=2,
+    )
     assert vec.task.name == "reorient" and vec.backend.name == "cpu" and vec.backend.bit_exact
     check_vector_env(vec)
     vec = dexbench.DexHandVectorEnv(3, object_name=FEW, task="reorient", collision="convex_hull", nthread=2)

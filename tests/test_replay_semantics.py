@@ -25,10 +25,12 @@ class OriginalReplayBuffer:
         self.size = buffer_size // self.T
         self.current_size = 0
         self.randint = randint
-        self.buffers = {"obs": np.empty([self.size, self.T + 1, obs_size], dtype=np.float32),
-                        "ag": np.empty([self.size, self.T + 1, goal_size], dtype=np.float32),
-                        "g": np.empty([self.size, self.T, goal_size], dtype=np.float32),
-                        "actions": np.empty([self.size, self.T, action_size], dtype=np.float32)}  # fmt: skip
+        self.buffers = {
+            "obs": np.empty([self.size, self.T + 1, obs_size], dtype=np.float32),
+            "ag": np.empty([self.size, self.T + 1, goal_size], dtype=np.float32),
+            "g": np.empty([self.size, self.T, goal_size], dtype=np.float32),
+            "actions": np.empty([self.size, self.T, action_size], dtype=np.float32),
+        }
 
     def store_episode(self, episode_batch):
         mb_obs, mb_ag, mb_g, mb_actions = episode_batch

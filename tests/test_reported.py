@@ -18,10 +18,17 @@ SECTION = "## Reported in the paper (original code, not re-run here)"
 #: folder, or ``$DEXBENCH_PAPER_TEX``): every reported number must appear in it.
 _TEX = Path("shared") / "paper" / "geometry-aware-multitask-dex.tex"
 PAPER = next(
-    (p for p in [Path(os.environ.get("DEXBENCH_PAPER_TEX", "/nonexistent")), REPO.parent / _TEX, REPO.parents[1] / _TEX]
-     if p.is_file()),
+    (
+        p
+        for p in [
+            Path(os.environ.get("DEXBENCH_PAPER_TEX", "/nonexistent")),
+            REPO.parent / _TEX,
+            REPO.parents[1] / _TEX,
+        ]
+        if p.is_file()
+    ),
     REPO.parent / _TEX,
-)  # fmt: skip
+)
 
 TABLE_KEYS = {"id", "paper_ref", "caption", "columns", "rows", "budget", "protocol", "not_comparable"}
 
@@ -88,8 +95,11 @@ def test_page_shows_the_same_numbers(reported: dict) -> None:
         assert cells == [row["method"], row["objects"], _percent(row["success_percent"]), str(row["episodes"])]
     for cells, row in zip(page_single, single["rows"], strict=True):
         assert cells[0].split()[0] == row["object"]
-        assert cells[1:] == [_percent(row["with_representation_percent"]),
-                             _percent(row["without_representation_percent"]), str(row["episodes"])]  # fmt: skip
+        assert cells[1:] == [
+            _percent(row["with_representation_percent"]),
+            _percent(row["without_representation_percent"]),
+            str(row["episodes"]),
+        ]
     assert page_single[2][0] == "large_clamp (sic)"  # the paper's duplicate label is flagged, not silently fixed
 
 

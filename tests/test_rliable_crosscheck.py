@@ -39,7 +39,8 @@ def test_probability_of_improvement_matches_rliable(rly):
     rng = np.random.default_rng(4)
     x, y = rng.binomial(5, 0.6, size=(3, 29)) / 5, rng.binomial(5, 0.4, size=(4, 29)) / 5  # with ties
     assert probability_of_improvement(x, y, reps=10).estimate == pytest.approx(
-        float(metrics.probability_of_improvement(x, y)), abs=1e-12)  # fmt: skip
+        float(metrics.probability_of_improvement(x, y)), abs=1e-12
+    )
     # The CI on fewer tasks and replicates: rliable runs a Mann-Whitney U test per task and replicate in Python.
     x, y = x[:, :8], y[:, :8]
     ours = probability_of_improvement(x, y, reps=300)

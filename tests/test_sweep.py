@@ -74,12 +74,11 @@ def test_committed_specs_have_their_grids_and_dry_run_estimates(capsys):
         ("format = [", "not valid TOML"),
         (TINY + '\n[slurm]\nsetup = ["curl x | sh"]\n', "slurm.setup"),
         (TINY + '\n[slurm]\npartition = "cpu\\n#SBATCH --x"\n', "slurm.partition"),
-        (TINY + '\n[slurm]\nadditional_parameters = {a = 1}\n', "slurm.additional_parameters"),
+        (TINY + "\n[slurm]\nadditional_parameters = {a = 1}\n", "slurm.additional_parameters"),
         (TINY + '\n[slurm]\ngpus_per_node = "2"\n', "slurm.gpus_per_node"),
         (TINY.replace("seeds = [0, 1]", 'seeds = [0, 1]\ncheckpoints_dir = "../.."'), "checkpoints_dir"),
         (TINY + '\n[[methods]]\nvariant = "multitask"\nclean = "false"\n', "methods[2].clean"),
-        (TINY + '\n[[methods]]\nvariant = "multitask"\npoint_features = "constant"\n',
-         "methods[2].point_features"),
+        (TINY + '\n[[methods]]\nvariant = "multitask"\npoint_features = "constant"\n', "methods[2].point_features"),
     ],
 )
 def test_a_bad_spec_is_one_line_naming_the_key(tmp_path, capsys, text, key):
@@ -101,10 +100,13 @@ def _model_members(path: Path) -> dict[str, bytes]:
 
 def _folder(run: Path) -> dict[str, object]:
     progress = [",".join(line.split(",")[:5]) for line in (run / "progress.csv").read_text().splitlines()]
-    return {"files": sorted(p.relative_to(run).as_posix() for p in run.rglob("*") if p.is_file()),
-            "run": json.loads((run / "run.json").read_text()),
-            "card": json.loads((run / "dexbench_policy.json").read_text()),
-            "progress": progress, "model": _model_members(run / "model.zip")}  # fmt: skip
+    return {
+        "files": sorted(p.relative_to(run).as_posix() for p in run.rglob("*") if p.is_file()),
+        "run": json.loads((run / "run.json").read_text()),
+        "card": json.loads((run / "dexbench_policy.json").read_text()),
+        "progress": progress,
+        "model": _model_members(run / "model.zip"),
+    }
 
 
 def test_local_and_debug_executors_give_the_same_run_folders(tmp_path):
@@ -115,8 +117,12 @@ def test_local_and_debug_executors_give_the_same_run_folders(tmp_path):
         done = run_jobs(spec, out, executor, max_parallel=2, log=lambda _: None)
         assert sorted(done) == sorted(job.key for job in spec.jobs())
         folders[executor] = {p.name: _folder(p) for p in sorted((out / "runs").iterdir())}
-    assert sorted(folders["debug"]) == ["multitask-2objects-s0", "multitask-2objects-s1", "oracle-cube-s0",
-                                        "oracle-cube-s1"]  # fmt: skip
+    assert sorted(folders["debug"]) == [
+        "multitask-2objects-s0",
+        "multitask-2objects-s1",
+        "oracle-cube-s0",
+        "oracle-cube-s1",
+    ]
     for name, debug in folders["debug"].items():
         local = folders["local"][name]
         for key in debug:
@@ -219,9 +225,20 @@ def test_a_finished_run_of_another_definition_is_never_reused(tmp_path):
     for job in spec.jobs():  # as a finished sweep leaves them
         run = out / "runs" / job.key
         run.mkdir(parents=True)
-        write_run(run, run_meta(task=spec.task, variant=job.method.variant, objects=list(job.objects), seed=job.seed,
-                                budget=spec.budget, config=spec.config(job).to_dict(), encoder=None, finetune=False,
-                                env_kwargs=dict(BUDGETS[spec.budget].env_kwargs or {})))  # fmt: skip
+        write_run(
+            run,
+            run_meta(
+                task=spec.task,
+                variant=job.method.variant,
+                objects=list(job.objects),
+                seed=job.seed,
+                budget=spec.budget,
+                config=spec.config(job).to_dict(),
+                encoder=None,
+                finetune=False,
+                env_kwargs=dict(BUDGETS[spec.budget].env_kwargs or {}),
+            ),
+        )
         (out / "checkpoints" / job.key).mkdir(parents=True)
         (out / "checkpoints" / job.key / "model.zip").write_bytes(b"")  # its exported checkpoint: finished
     assert sorted(run_jobs(spec, out, "debug", log=lambda _: None)) == sorted(j.key for j in spec.jobs())
@@ -229,8 +246,13 @@ def test_a_finished_run_of_another_definition_is_never_reused(tmp_path):
     assert [j.key for j in changed.jobs()][0] == "multitask-2objects-s0"  # the same key
     with pytest.raises(SweepSpecError, match=r"multitask-2objects-s0 with objects \['cube', 'mug'\], but the spec"):
         run_jobs(changed, out, "debug", log=lambda _: None)
-    other = load_spec(_spec(tmp_path, TINY.replace("seeds = [0, 1]", "seeds = [0]").replace(
-        'budget = "smoke"', 'budget = "short"'), "other.toml"))  # fmt: skip
+    other = load_spec(
+        _spec(
+            tmp_path,
+            TINY.replace("seeds = [0, 1]", "seeds = [0]").replace('budget = "smoke"', 'budget = "short"'),
+            "other.toml",
+        )
+    )
     with pytest.raises(SweepSpecError, match=r"multitask-2objects-s0 with \w+ .*, but the spec now asks"):
         run_jobs(other, out, "debug", log=lambda _: None)
 

@@ -36,10 +36,17 @@ def _hostile_sb3_zip(path: Path, marker: Path) -> Path:
 
 
 def _card(folder: Path, loader: str) -> None:
-    card = {"format": "dexbench-policy-card/1", "loader": loader, "method_name": "hostile", "algorithm": "x",
-            "observation": "state", "env_id": "DexRotate-cube-v2", "env_kwargs": {"collision": "convex_hull"},
-            "training": {"objects": ["cube"], "env_steps": 1, "seed": 0, "variant": "oracle"},
-            "hyperparameters": {}}  # fmt: skip
+    card = {
+        "format": "dexbench-policy-card/1",
+        "loader": loader,
+        "method_name": "hostile",
+        "algorithm": "x",
+        "observation": "state",
+        "env_id": "DexRotate-cube-v2",
+        "env_kwargs": {"collision": "convex_hull"},
+        "training": {"objects": ["cube"], "env_steps": 1, "seed": 0, "variant": "oracle"},
+        "hyperparameters": {},
+    }
     (folder / "dexbench_policy.json").write_text(json.dumps(card))
 
 

@@ -65,8 +65,9 @@ def test_sub_envs_match_single_envs_bit_for_bit_across_autoresets(nthread, names
 @pytest.mark.parametrize("nthread", [1, 2])
 def test_same_step_final_obs_and_infos_match(nthread):
     kwargs = dict(autoreset_mode=AutoresetMode.SAME_STEP)
-    venv = DexRotateVectorEnv(3, object_name=OBJECTS[:3], collision="convex_hull", nthread=nthread,
-                              max_episode_steps=4, **kwargs)  # fmt: skip
+    venv = DexRotateVectorEnv(
+        3, object_name=OBJECTS[:3], collision="convex_hull", nthread=nthread, max_episode_steps=4, **kwargs
+    )
     ref = gym.vector.SyncVectorEnv([single(name, 4) for name in OBJECTS[:3]], **kwargs)
     run_both(venv, ref, steps=9)
     venv.close()
@@ -78,12 +79,15 @@ def test_multi_object_draw_per_reset_matches_multi_env(sampling, monkeypatch):
 
     monkeypatch.setattr(pool, "KEEP_IDLE", 0)  # batches of objects left behind are dropped and made again
     few = ["cube", "mug", "dice"]
-    venv = DexRotateVectorEnv(3, objects=few, object_sampling=sampling, collision="convex_hull", nthread=2,
-                              max_episode_steps=3)  # fmt: skip
-    ref = gym.vector.SyncVectorEnv([
-        lambda: gym.wrappers.TimeLimit(DexRotateMultiEnv(few, object_sampling=sampling, collision="convex_hull"), 3)
-        for _ in range(3)
-    ])  # fmt: skip
+    venv = DexRotateVectorEnv(
+        3, objects=few, object_sampling=sampling, collision="convex_hull", nthread=2, max_episode_steps=3
+    )
+    ref = gym.vector.SyncVectorEnv(
+        [
+            lambda: gym.wrappers.TimeLimit(DexRotateMultiEnv(few, object_sampling=sampling, collision="convex_hull"), 3)
+            for _ in range(3)
+        ]
+    )
     seen = set()
     assert_same_obs(venv.reset(seed=11)[0], ref.reset(seed=11)[0])
     for _ in range(4):  # 4 episodes of 3 steps: objects redrawn at every autoreset
@@ -181,8 +185,9 @@ def test_spaces_match_single_env_and_checker_passes():
 
 
 def test_disabled_autoreset_needs_explicit_reset():
-    venv = DexRotateVectorEnv(2, object_name="cube", collision="convex_hull", nthread=1, max_episode_steps=2,
-                              autoreset_mode="Disabled")  # fmt: skip
+    venv = DexRotateVectorEnv(
+        2, object_name="cube", collision="convex_hull", nthread=1, max_episode_steps=2, autoreset_mode="Disabled"
+    )
     venv.reset(seed=0)
     venv.step(np.zeros((2, 20)))
     *_, truncated, _ = venv.step(np.zeros((2, 20)))
@@ -215,12 +220,18 @@ def test_constructor_errors():
 def test_make_vec_vector_entry_point():
     test_id = "DexRotateVecTest-cube-v0"
     if test_id not in gym.registry:
-        gym.register(test_id, entry_point=ENTRY_POINT, vector_entry_point=VECTOR_ENTRY_POINT,
-                     max_episode_steps=MAX_EPISODE_STEPS, kwargs={"object_name": "cube"})  # fmt: skip
+        gym.register(
+            test_id,
+            entry_point=ENTRY_POINT,
+            vector_entry_point=VECTOR_ENTRY_POINT,
+            max_episode_steps=MAX_EPISODE_STEPS,
+            kwargs={"object_name": "cube"},
+        )
     ids = [test_id] + [i for i in (dexbench.env_id("cube"), dexbench.env_id("Train")) if gym.spec(i).vector_entry_point]
     for env_id in ids:
-        venv = gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point", nthread=2,
-                            collision="convex_hull")  # fmt: skip
+        venv = gym.make_vec(
+            env_id, num_envs=2, vectorization_mode="vector_entry_point", nthread=2, collision="convex_hull"
+        )
         assert isinstance(venv.unwrapped, DexRotateVectorEnv) and venv.unwrapped.nthread == 2
         assert venv.unwrapped.max_episode_steps == MAX_EPISODE_STEPS
         obs, infos = venv.reset(seed=0)
@@ -232,8 +243,11 @@ def test_make_vec_vector_entry_point():
 def test_batched_point_clouds_match_wrapper(mode):
     names = ["cube", "mug"]
     venv = BatchedPointCloudObservation(
-        DexRotateVectorEnv(2, object_name=names, collision="convex_hull", nthread=2, max_episode_steps=3,
-                           autoreset_mode=mode), num_points=24)  # fmt: skip
+        DexRotateVectorEnv(
+            2, object_name=names, collision="convex_hull", nthread=2, max_episode_steps=3, autoreset_mode=mode
+        ),
+        num_points=24,
+    )
     ref = gym.vector.SyncVectorEnv(
         [lambda n=n: PointCloudObservation(single(n, 3)(), num_points=24) for n in names], autoreset_mode=mode
     )
@@ -247,8 +261,9 @@ def test_batched_point_clouds_match_wrapper(mode):
 
 
 def test_get_data_and_render():
-    venv = DexRotateVectorEnv(2, object_name=["cube", "mug"], collision="convex_hull", nthread=1,
-                              render_mode="rgb_array", width=64, height=48)  # fmt: skip
+    venv = DexRotateVectorEnv(
+        2, object_name=["cube", "mug"], collision="convex_hull", nthread=1, render_mode="rgb_array", width=64, height=48
+    )
     obs, _ = venv.reset(seed=0)
     data = venv.get_data(1)
     assert data.qpos[:24].tobytes() == obs["observation"][1, :24].tobytes()
@@ -290,9 +305,7 @@ def test_checker_on_multi_object_envs(kwargs):
 
 
 @pytest.mark.parametrize("task", list(dexbench.TASKS))
-@pytest.mark.parametrize(
-    "backend", [pytest.param(b, marks=pytest.mark.warp) if b == "warp" else b for b in BACKENDS]
-)
+@pytest.mark.parametrize("backend", [pytest.param(b, marks=pytest.mark.warp) if b == "warp" else b for b in BACKENDS])
 def test_every_backend_passes_the_vector_env_contract(backend, task):
     for kwargs in ({"object_name": ["cube", "dice"]}, {"objects": ["cube", "dice", "mug"]}):
         venv = dexbench.DexHandVectorEnv(

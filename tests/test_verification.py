@@ -117,8 +117,14 @@ def test_a_malicious_committed_folder_runs_no_payload(tmp_path, loader):
     _hostile_sb3_zip(folder / "model.zip", marker)
     _card(folder, loader)
     doc = copy.deepcopy(_entries()["random--hull-test.json"])
-    doc["runs"] = [{"policy": "leaderboard/checkpoints/evil/model.zip", "training_seed": 0, "training_env_steps": 1,
-                    "model_sha256": model_sha256(str(folder / "model.zip"))}]  # fmt: skip
+    doc["runs"] = [
+        {
+            "policy": "leaderboard/checkpoints/evil/model.zip",
+            "training_seed": 0,
+            "training_env_steps": 1,
+            "model_sha256": model_sha256(str(folder / "model.zip")),
+        }
+    ]
     for r in doc["results"]:
         r["runs"] = r["runs"][:1]
     issues = proof_issues(doc, tmp_path)

@@ -148,9 +148,13 @@ def test_check_vector_env_passes() -> None:
     """The vector-env checker on the warp backend (short episodes and settles keep it quick)."""
     config = {"settle_steps": 2}
     env = DexHandVectorEnv(
-        num_envs=2, objects=["apple", "cube"], collision="convex_hull", config=config, max_episode_steps=2,
+        num_envs=2,
+        objects=["apple", "cube"],
+        collision="convex_hull",
+        config=config,
+        max_episode_steps=2,
         backend="warp",
-    )  # fmt: skip
+    )
     try:
         check_vector_env(env, max_steps=4)
     finally:
@@ -169,9 +173,13 @@ def test_buffer_overflow_names_the_option_to_raise() -> None:
 def test_make_vec_train_split_steps_on_cpu() -> None:
     """``gymnasium.make_vec`` of the Train split with 64 worlds resets and steps on Warp's CPU device."""
     envs = gym.make_vec(
-        "DexRotate-Train-v2", num_envs=64, vectorization_mode="vector_entry_point", backend="warp",
-        collision="convex_hull", config={"settle_steps": 3},
-    )  # fmt: skip
+        "DexRotate-Train-v2",
+        num_envs=64,
+        vectorization_mode="vector_entry_point",
+        backend="warp",
+        collision="convex_hull",
+        config={"settle_steps": 3},
+    )
     try:
         obs, _ = envs.reset(seed=0)
         obs, rewards, *_ = envs.step(np.zeros((64, 20)))
@@ -193,8 +201,9 @@ def _trainer(backend: str, noise: bool, variant: str = "multitask"):
     from baselines.train import make_model, make_vec_env, reward_function
 
     th.manual_seed(0)
-    config = BUDGETS["smoke"].configs[variant].replace(num_envs=2, rollouts_per_cycle=2, total_env_steps=16,
-                                                       num_points=8)  # fmt: skip
+    config = (
+        BUDGETS["smoke"].configs[variant].replace(num_envs=2, rollouts_per_cycle=2, total_env_steps=16, num_points=8)
+    )
     if not noise:
         config = config.replace(action_noise=0.0, random_eps=0.0)
     objects, kwargs = ["cube", "apple"], {"max_episode_steps": 4, "config": {"settle_steps": 2}}
@@ -233,8 +242,9 @@ def test_training_cycles_collect_on_the_device() -> None:
         stats = []
         trainer.run(16, stats.append)
         assert trainer.env_steps == 16 and len(stats) == 2 and trainer.replay.sizes.tolist() == [2, 2]
-        assert any(not np.array_equal(b, p.detach()) for b, p in zip(before, trainer.model.actor.parameters(),
-                                                                       strict=True))  # fmt: skip
+        assert any(
+            not np.array_equal(b, p.detach()) for b, p in zip(before, trainer.model.actor.parameters(), strict=True)
+        )
     finally:
         env.close()
     cpu, cpu_env = _trainer("cpu", noise=True)
@@ -258,4 +268,3 @@ def test_the_geometry_variant_collects_on_the_device_with_its_clouds() -> None:
         assert trainer.env_steps == 8
     finally:
         env.close()
-

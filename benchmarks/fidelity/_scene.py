@@ -49,8 +49,12 @@ def one_geom_model(entry: dict[str, Any], root: Path) -> mujoco.MjModel:
     name = _add_object_mesh(spec, entry, root)
     body = spec.worldbody.add_body(name="object")
     body.add_freejoint()
-    body.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname=name, density=float(entry["density"]),
-                  quat=_euler_quat(entry["geom_euler"]))  # fmt: skip
+    body.add_geom(
+        type=mujoco.mjtGeom.mjGEOM_MESH,
+        meshname=name,
+        density=float(entry["density"]),
+        quat=_euler_quat(entry["geom_euler"]),
+    )
     return spec.compile()
 
 
@@ -66,8 +70,14 @@ def original_scene(entry: dict[str, Any], root: Path) -> mujoco.MjModel:
     name = _add_object_mesh(spec, entry, root)
     body = spec.worldbody.add_body(name="object", pos=list(ORIGINAL_BODY_POS))
     body.add_freejoint(name="object:joint")
-    body.add_geom(name="object", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=name, condim=4,
-                  density=ORIGINAL_DENSITY, quat=_euler_quat(entry["geom_euler"]))  # fmt: skip
+    body.add_geom(
+        name="object",
+        type=mujoco.mjtGeom.mjGEOM_MESH,
+        meshname=name,
+        condim=4,
+        density=ORIGINAL_DENSITY,
+        quat=_euler_quat(entry["geom_euler"]),
+    )
     return spec.compile()
 
 

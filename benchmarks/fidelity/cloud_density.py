@@ -52,8 +52,10 @@ def main() -> None:
         print(f"{name}: {shares[name]:.1%} of {count} vertices on the densest {args.surface_share:.0%} of surface")
     values = np.array(list(shares.values()))
     top = sorted(shares, key=lambda n: -shares[n])[:5]
-    print(f"median {np.median(values):.1%} (a surface sample: {args.surface_share:.0%}); over 50%: "
-          f"{int((values > 0.5).sum())} of {len(values)}; most: " + ", ".join(f"{n} {shares[n]:.1%}" for n in top))
+    print(
+        f"median {np.median(values):.1%} (a surface sample: {args.surface_share:.0%}); over 50%: "
+        f"{int((values > 0.5).sum())} of {len(values)}; most: " + ", ".join(f"{n} {shares[n]:.1%}" for n in top)
+    )
 
 
 if __name__ == "__main__":

@@ -101,8 +101,10 @@ class OriginalRepo:
     def _git(self, *args: str) -> bytes:
         out = subprocess.run(["git", "--git-dir", str(self.git_dir), *args], capture_output=True)
         if out.returncode != 0:
-            raise SystemExit(f"git {' '.join(args)} failed in {self.path}: {out.stderr.decode().strip()}"
-                             f" (is commit {ORIGINAL_COMMIT} there? git fetch it)")  # fmt: skip
+            raise SystemExit(
+                f"git {' '.join(args)} failed in {self.path}: {out.stderr.decode().strip()}"
+                f" (is commit {ORIGINAL_COMMIT} there? git fetch it)"
+            )
         return out.stdout
 
     def read(self, name: str) -> bytes | None:
@@ -110,8 +112,9 @@ class OriginalRepo:
         if self.git_dir is None:
             file = self.path / name
             return file.read_bytes() if file.is_file() else None
-        out = subprocess.run(["git", "--git-dir", self.git_dir, "cat-file", "blob", self.files[name] or ""],
-                             capture_output=True)  # fmt: skip
+        out = subprocess.run(
+            ["git", "--git-dir", self.git_dir, "cat-file", "blob", self.files[name] or ""], capture_output=True
+        )
         return out.stdout if out.returncode == 0 else None
 
 
@@ -166,8 +169,12 @@ def materialise(repo: OriginalRepo, meshes: Path | None, root: Path, names: list
         (root / rel).parent.mkdir(parents=True, exist_ok=True)
         (root / rel).write_bytes(data)
         upstream = repo.files.get(rel)
-        info.update(mesh_file=mesh.get("file"), mesh_from=source, mesh_git_blob_sha1=git_blob_sha1(data),
-                    mesh_matches_upstream=None if upstream is None else git_blob_sha1(data) == upstream)  # fmt: skip
+        info.update(
+            mesh_file=mesh.get("file"),
+            mesh_from=source,
+            mesh_git_blob_sha1=git_blob_sha1(data),
+            mesh_matches_upstream=None if upstream is None else git_blob_sha1(data) == upstream,
+        )
     return objects
 
 
@@ -280,8 +287,14 @@ def settle_object(xml_path: Path, resets: int, seed: int) -> list[list[float]]:
         for _ in range(SETTLE_STEPS * SETTLE_SUBSTEPS):
             mujoco.mj_step(model, data)
         vel = data.qvel[v0 : v0 + 6]
-        out.append([float(np.linalg.norm(vel[:3])), float(np.linalg.norm(vel[3:])),
-                    float(data.xipos[body, 2] < DROP_HEIGHT), float(data.xpos[body, 2] <= ON_PALM_Z)])  # fmt: skip
+        out.append(
+            [
+                float(np.linalg.norm(vel[:3])),
+                float(np.linalg.norm(vel[3:])),
+                float(data.xipos[body, 2] < DROP_HEIGHT),
+                float(data.xpos[body, 2] <= ON_PALM_Z),
+            ]
+        )
     return out
 
 
@@ -312,8 +325,10 @@ def summary(objects: dict[str, dict]) -> list[str]:
     if all("spawn_penetration_max" in r for r in objects.values()):
         depth = {n: r["spawn_penetration_max"] for n, r in objects.items()}
         worst = max(depth, key=depth.get)
-        lines.append(f"spawn penetration > 1 mm at some yaw: {sum(d > 0.001 for d in depth.values())};"
-                     f" max {depth[worst] * 1e3:.1f} mm ({worst})")  # fmt: skip
+        lines.append(
+            f"spawn penetration > 1 mm at some yaw: {sum(d > 0.001 for d in depth.values())};"
+            f" max {depth[worst] * 1e3:.1f} mm ({worst})"
+        )
     stand_ins = sorted(n for n, r in objects.items() if r["mesh_matches_upstream"] is False)
     lines.append(f"meshes not matching upstream (stand-ins): {stand_ins or 'none'}")
     return lines
@@ -322,13 +337,21 @@ def summary(objects: dict[str, dict]) -> list[str]:
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--original", help="geometry-dex clone, git dir or plain copy (default $GEOMETRY_DEX_REPO)")
-    parser.add_argument("--meshes", help="object mesh folder laid out as dex_envs/assets/stls/hand"
-                        " (default $DEXBENCH_ASSET_SOURCE); 'none': take every STL from the repository")  # fmt: skip
+    parser.add_argument(
+        "--meshes",
+        help="object mesh folder laid out as dex_envs/assets/stls/hand"
+        " (default $DEXBENCH_ASSET_SOURCE); 'none': take every STL from the repository",
+    )
     parser.add_argument("--python", help="a mujoco 2.3.7 interpreter (default: make_original_venv.sh's venv)")
     parser.add_argument("--objects", nargs="+", metavar="NAME", help="default: all 114")
     parser.add_argument("--yaws", type=int, default=36, help="spawn yaws for the penetration (0: skip)")
-    parser.add_argument("--settle-resets", type=int, default=0, help="also run this many of the original's resets "
-                        "per object (its settle steps; benchmarks.fidelity.spawn_settle)")  # fmt: skip
+    parser.add_argument(
+        "--settle-resets",
+        type=int,
+        default=0,
+        help="also run this many of the original's resets "
+        "per object (its settle steps; benchmarks.fidelity.spawn_settle)",
+    )
     parser.add_argument("--seed", type=int, default=0, help="seed of the settle resets")
     parser.add_argument("--keep", type=Path, help="lay the original's tree out here and keep it")
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
@@ -336,9 +359,17 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
-def run_engine(names: list[str] | None, yaws: int, settle_resets: int = 0, seed: int = 0, *,
-               original: str | None = None, meshes_arg: str | None = None, python: str | None = None,
-               keep: Path | None = None) -> tuple[dict[str, dict], dict[str, Any]]:  # fmt: skip
+def run_engine(
+    names: list[str] | None,
+    yaws: int,
+    settle_resets: int = 0,
+    seed: int = 0,
+    *,
+    original: str | None = None,
+    meshes_arg: str | None = None,
+    python: str | None = None,
+    keep: Path | None = None,
+) -> tuple[dict[str, dict], dict[str, Any]]:
     """Lay the original's tree out, compile (and settle) its XMLs in the 2.3.7 venv: per-object rows, and facts.
 
     ``meshes_arg``: the object mesh folder (default ``$DEXBENCH_ASSET_SOURCE``; ``"none"``: the repository's STLs).
@@ -356,9 +387,24 @@ def run_engine(names: list[str] | None, yaws: int, settle_resets: int = 0, seed:
         objects = materialise(repo, meshes, root, names)
         out_json = root / "original_engine_rows.json"
         compile_start = time.perf_counter()
-        subprocess.run([python, str(Path(__file__).resolve()), "--worker", str(root), str(out_json),
-                        "--yaws", str(yaws), "--settle-resets", str(settle_resets), "--seed", str(seed),
-                        "--objects", *sorted(objects)], check=True)  # fmt: skip
+        subprocess.run(
+            [
+                python,
+                str(Path(__file__).resolve()),
+                "--worker",
+                str(root),
+                str(out_json),
+                "--yaws",
+                str(yaws),
+                "--settle-resets",
+                str(settle_resets),
+                "--seed",
+                str(seed),
+                "--objects",
+                *sorted(objects),
+            ],
+            check=True,
+        )
         compile_seconds = time.perf_counter() - compile_start
         rows = json.loads(out_json.read_text())
     finally:
@@ -368,9 +414,11 @@ def run_engine(names: list[str] | None, yaws: int, settle_resets: int = 0, seed:
         raise SystemExit(f"{python} runs mujoco {rows['mujoco']}, not {ENGINE_VERSION}")
     for name, row in rows["objects"].items():
         objects[name] = {**objects[name], **row}
-    facts = {"engine": {"mujoco": rows["mujoco"], "python": python_version(python)}, "commit": repo.commit,
-             "seconds": {"venv": venv_seconds, "compile": compile_seconds,
-                         "total": time.perf_counter() - started}}  # fmt: skip
+    facts = {
+        "engine": {"mujoco": rows["mujoco"], "python": python_version(python)},
+        "commit": repo.commit,
+        "seconds": {"venv": venv_seconds, "compile": compile_seconds, "total": time.perf_counter() - started},
+    }
     return objects, facts
 
 
@@ -386,8 +434,16 @@ def main() -> None:
     from benchmarks.envelope import mark_start, write_result
 
     mark_start()
-    objects, facts = run_engine(args.objects, args.yaws, args.settle_resets, args.seed, original=args.original,
-                                meshes_arg=args.meshes, python=args.python, keep=args.keep)  # fmt: skip
+    objects, facts = run_engine(
+        args.objects,
+        args.yaws,
+        args.settle_resets,
+        args.seed,
+        original=args.original,
+        meshes_arg=args.meshes,
+        python=args.python,
+        keep=args.keep,
+    )
     payload = {
         "engine": facts["engine"],
         "original": {
@@ -406,8 +462,9 @@ def main() -> None:
 
 def python_version(python: str) -> str:
     """The interpreter's version string."""
-    out = subprocess.run([python, "-c", "import platform; print(platform.python_version())"],
-                         capture_output=True, text=True)  # fmt: skip
+    out = subprocess.run(
+        [python, "-c", "import platform; print(platform.python_version())"], capture_output=True, text=True
+    )
     return out.stdout.strip()
 
 

@@ -148,8 +148,12 @@ def main() -> None:
     entries = manifest_objects()
     parser.add_argument("--objects", nargs="+", default=sorted(entries), metavar="NAME")
     parser.add_argument("--yaws", type=int, default=36)
-    parser.add_argument("--collision", default="convex_hull", choices=["convex_hull", "coacd"],
-                        help="dexbench collision mode to compare against")  # fmt: skip
+    parser.add_argument(
+        "--collision",
+        default="convex_hull",
+        choices=["convex_hull", "coacd"],
+        help="dexbench collision mode to compare against",
+    )
     parser.add_argument("--per-object", action="store_true")
     parser.add_argument("--after-reset", type=int, metavar="SEEDS", help="measure the state reset returns instead")
     args = parser.parse_args()

@@ -27,8 +27,13 @@ from dexbench.layout import obs_slice
 _LINVEL, _ANGVEL = obs_slice("object_linvel"), obs_slice("object_angvel")
 
 
-def original_resets(names: list[str], resets: int, seed: int, original: str | None, python: str | None,
-                    ) -> dict[str, np.ndarray]:  # fmt: skip
+def original_resets(
+    names: list[str],
+    resets: int,
+    seed: int,
+    original: str | None,
+    python: str | None,
+) -> dict[str, np.ndarray]:
     """Per object and reset: (linear speed m/s, angular speed rad/s, dropped, redone) on the original's engine."""
     from benchmarks.fidelity.original_engine import run_engine
 
@@ -90,8 +95,10 @@ def main() -> None:
     rows = {n: (original[n], dexbench_resets(n, args.resets)) for n in args.objects}
     if args.per_object:
         for name, (orig, ours) in sorted(rows.items(), key=lambda kv: -np.median(kv[1][0][:, 0])):
-            print(f"{name:24s} original {np.median(orig[:, 0]):.3f} m/s (dropped {orig[:, 2].mean():.0%}),"
-                  f" dexbench {np.median(ours[:, 0]):.3f} m/s (dropped {ours[:, 2].mean():.0%})")  # fmt: skip
+            print(
+                f"{name:24s} original {np.median(orig[:, 0]):.3f} m/s (dropped {orig[:, 2].mean():.0%}),"
+                f" dexbench {np.median(ours[:, 0]):.3f} m/s (dropped {ours[:, 2].mean():.0%})"
+            )
     print("\n".join(summary(rows)))
 
 

@@ -37,8 +37,10 @@ def worker(jobs_file: Path, out_dir: Path) -> None:
 
     for name, path, scale in json.loads(jobs_file.read_text()):
         body = '<body><freejoint/><geom type="mesh" mesh="m" density="567"/></body>'
-        xml = (f'<mujoco><asset><mesh name="m" file="{path}" scale="{" ".join(map(repr, scale))}"/></asset>'
-               f"<worldbody>{body}</worldbody></mujoco>")  # fmt: skip
+        xml = (
+            f'<mujoco><asset><mesh name="m" file="{path}" scale="{" ".join(map(repr, scale))}"/></asset>'
+            f"<worldbody>{body}</worldbody></mujoco>"
+        )
         model = mujoco.MjModel.from_xml_string(xml)
         start, count = int(model.mesh_vertadr[0]), int(model.mesh_vertnum[0])
         rot = np.zeros(9)

@@ -56,8 +56,10 @@ def main() -> None:
     print("| object | search budget | CoACD CPU s | hulls | out95 mm | exc95 mm | excmax mm |")
     print("|---|---|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r['name']} | {r['budget']} | {r['cpu_s']:.1f} | {r['hulls']} | {r['out95']:.2f} | "
-              f"{r['exc95']:.2f} | {r['excmax']:.2f} |")
+        print(
+            f"| {r['name']} | {r['budget']} | {r['cpu_s']:.1f} | {r['hulls']} | {r['out95']:.2f} | "
+            f"{r['exc95']:.2f} | {r['excmax']:.2f} |"
+        )
 
 
 if __name__ == "__main__":

@@ -23,12 +23,18 @@ import benchmarks.defaults  # noqa: F401  (asset source / cache defaults)
 
 VARIANTS: dict[str, dict] = {
     "Lite references' (surface, uniform classes, scheduler after)": {},
-    "+ the original's order (balanced classes, scheduler before)": {"balanced_classes": True,
-                                                                    "scheduler_before_epoch": True},
+    "+ the original's order (balanced classes, scheduler before)": {
+        "balanced_classes": True,
+        "scheduler_before_epoch": True,
+    },
     "+ the original's clouds": {"balanced_classes": True, "scheduler_before_epoch": True, "clouds": "original"},
-    "+ 4 replayed worker streams": {"balanced_classes": True, "scheduler_before_epoch": True, "clouds": "original",
-                                    "worker_streams": 4},
-}  # fmt: skip
+    "+ 4 replayed worker streams": {
+        "balanced_classes": True,
+        "scheduler_before_epoch": True,
+        "clouds": "original",
+        "worker_streams": 4,
+    },
+}
 
 
 def run(seeds: list[int]) -> list[dict]:
@@ -45,20 +51,35 @@ def run(seeds: list[int]) -> list[dict]:
         for seed in seeds:
             config = dataclasses.replace(EncoderConfig(), **{**LITE_ENCODER, **changes, "seed": seed})
             with tempfile.TemporaryDirectory() as tmp:
-                _, metrics = pretrain(objects_of("lite"), objects_of("test"), Path(tmp), config,
-                                      collision="convex_hull", log=lambda _: None)  # fmt: skip
-            rows.append({"variant": label, "seed": seed, "accuracy": metrics["train_objects"]["accuracy"],
-                         "train_rotation_error_rad": metrics["train_objects"]["rotation_error_mean_rad"],
-                         "heldout_rotation_error_rad": metrics["heldout_objects"]["rotation_error_mean_rad"],
-                         "train_seconds": metrics["train_seconds"]})  # fmt: skip
+                _, metrics = pretrain(
+                    objects_of("lite"),
+                    objects_of("test"),
+                    Path(tmp),
+                    config,
+                    collision="convex_hull",
+                    log=lambda _: None,
+                )
+            rows.append(
+                {
+                    "variant": label,
+                    "seed": seed,
+                    "accuracy": metrics["train_objects"]["accuracy"],
+                    "train_rotation_error_rad": metrics["train_objects"]["rotation_error_mean_rad"],
+                    "heldout_rotation_error_rad": metrics["heldout_objects"]["rotation_error_mean_rad"],
+                    "train_seconds": metrics["train_seconds"],
+                }
+            )
             print(json.dumps(rows[-1]), flush=True)
     return rows
 
 
 def table(rows: list[dict]) -> str:
     """Markdown: per variant, the mean over seeds."""
-    out = ["| pre-training | seeds | accuracy (10 objects) | rotation error, 10 objects (rad) | "
-           "rotation error, 29 held-out (rad) |", "|---|---|---|---|---|"]  # fmt: skip
+    out = [
+        "| pre-training | seeds | accuracy (10 objects) | rotation error, 10 objects (rad) | "
+        "rotation error, 29 held-out (rad) |",
+        "|---|---|---|---|---|",
+    ]
     for label in VARIANTS:
         mine = [r for r in rows if r["variant"] == label]
         if not mine:
@@ -67,8 +88,10 @@ def table(rows: list[dict]) -> str:
         def mean(key: str, rows: list[dict] = mine) -> float:
             return sum(r[key] for r in rows) / len(rows)
 
-        out.append(f"| {label} | {len(mine)} | {mean('accuracy'):.3f} | {mean('train_rotation_error_rad'):.3f} | "
-                   f"{mean('heldout_rotation_error_rad'):.3f} |")  # fmt: skip
+        out.append(
+            f"| {label} | {len(mine)} | {mean('accuracy'):.3f} | {mean('train_rotation_error_rad'):.3f} | "
+            f"{mean('heldout_rotation_error_rad'):.3f} |"
+        )
     return "\n".join(out)
 
 

@@ -27,10 +27,27 @@ import benchmarks.defaults  # noqa: F401  (asset source / cache defaults)
 from benchmarks.studies.coacd_threshold import _source_dir
 
 SAMPLE = (
-    "cube", "dice", "rubiks_cube", "mug", "banana", "knife", "small_marker", "large_marker", "pyramid", "can",
-    "tuna_fish_can", "golf_ball", "orange", "lemon", "pear", "sugar_box", "wood_block", "foam_brick",
-    "flashlight", "hammer",
-)  # fmt: skip
+    "cube",
+    "dice",
+    "rubiks_cube",
+    "mug",
+    "banana",
+    "knife",
+    "small_marker",
+    "large_marker",
+    "pyramid",
+    "can",
+    "tuna_fish_can",
+    "golf_ball",
+    "orange",
+    "lemon",
+    "pear",
+    "sugar_box",
+    "wood_block",
+    "foam_brick",
+    "flashlight",
+    "hammer",
+)
 
 
 def _mesh_and_pieces(name: str) -> tuple[object, trimesh.Trimesh, list[np.ndarray]]:
@@ -78,11 +95,15 @@ def _scene(req: object, hulls: list[trimesh.Trimesh]) -> mujoco.MjModel:
             write_binary_stl(h, paths[-1])
         both = trimesh.util.concatenate(hulls)
         geom = ObjectGeometry(
-            name=req.name, visual_mesh=paths[0], collision_meshes=tuple(paths),  # type: ignore[attr-defined]
-            geom_euler=get_object(req.name).geom_euler, mass=0.1,  # type: ignore[attr-defined]
-            center_of_mass=tuple(both.centroid), inertia=tuple(map(tuple, np.eye(3) * 1e-5)),
+            name=req.name,
+            visual_mesh=paths[0],
+            collision_meshes=tuple(paths),  # type: ignore[attr-defined]
+            geom_euler=get_object(req.name).geom_euler,
+            mass=0.1,  # type: ignore[attr-defined]
+            center_of_mass=tuple(both.centroid),
+            inertia=tuple(map(tuple, np.eye(3) * 1e-5)),
             bounds=tuple(map(tuple, both.bounds)),
-        )  # fmt: skip
+        )
         return build_model(geom, spawn_position(geom, 0.005))
 
 
@@ -99,8 +120,9 @@ def _step_seconds(model: mujoco.MjModel, steps: int) -> float:
     return time.perf_counter() - start
 
 
-def _timed_pair(req: object, full: list[trimesh.Trimesh], capped: list[trimesh.Trimesh], steps: int,
-                repeats: int) -> tuple[float, float]:  # fmt: skip
+def _timed_pair(
+    req: object, full: list[trimesh.Trimesh], capped: list[trimesh.Trimesh], steps: int, repeats: int
+) -> tuple[float, float]:
     """Best-of-``repeats`` seconds of the uncapped and the capped scene, measured alternately."""
     models = (_scene(req, full), _scene(req, capped))
     best = [float("inf"), float("inf")]
@@ -117,8 +139,14 @@ def study(name: str, cap: int, steps: int, repeats: int) -> dict[str, object]:
     for label, parts in (("coacd", pieces), ("hull", [np.asarray(mesh.vertices)])):
         full, capped, lost, dev = _cost(parts, cap)
         t_full, t_cap = _timed_pair(req, full, capped, steps, repeats)
-        row[label] = dict(verts=sum(len(h.vertices) for h in full), lost=lost, dev=dev, ratio=t_full / t_cap,
-                          us_full=1e6 * t_full / steps, us_cap=1e6 * t_cap / steps)  # fmt: skip
+        row[label] = dict(
+            verts=sum(len(h.vertices) for h in full),
+            lost=lost,
+            dev=dev,
+            ratio=t_full / t_cap,
+            us_full=1e6 * t_full / steps,
+            us_cap=1e6 * t_cap / steps,
+        )
     return row
 
 
@@ -137,13 +165,17 @@ def main() -> None:
     for r in rows:
         for label in ("coacd", "hull"):
             f = r[label]  # type: ignore[index]
-            print(f"| {r['name']} | {r['pieces']} | {label} | {f['verts']} | {f['lost']:.2f} | {f['dev']:.2f} | "
-                  f"{f['us_full']:.0f} | {f['us_cap']:.0f} | {f['ratio']:.2f} |")  # fmt: skip
+            print(
+                f"| {r['name']} | {r['pieces']} | {label} | {f['verts']} | {f['lost']:.2f} | {f['dev']:.2f} | "
+                f"{f['us_full']:.0f} | {f['us_cap']:.0f} | {f['ratio']:.2f} |"
+            )
     for label in ("coacd", "hull"):
         stats = {k: float(np.median([r[label][k] for r in rows])) for k in ("lost", "dev", "ratio")}  # type: ignore[index]
         worst = max(r[label]["dev"] for r in rows)  # type: ignore[index]
-        print(f"median {label}: volume lost {stats['lost']:.2f}%, max dev {stats['dev']:.2f} mm (worst {worst:.2f}), "
-              f"step time uncapped/capped {stats['ratio']:.2f}")  # fmt: skip
+        print(
+            f"median {label}: volume lost {stats['lost']:.2f}%, max dev {stats['dev']:.2f} mm (worst {worst:.2f}), "
+            f"step time uncapped/capped {stats['ratio']:.2f}"
+        )
 
 
 if __name__ == "__main__":

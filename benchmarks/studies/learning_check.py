@@ -93,14 +93,26 @@ def main() -> None:
     zero = success_rate(args.object, lambda o: np.zeros(20), args.eval_episodes, args.collision)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    rows = [{"env_steps": 0, "success": success_rate(args.object, policy, args.eval_episodes, args.collision),
-             "zero_policy": zero, "seconds": 0.0}]  # fmt: skip
+    rows = [
+        {
+            "env_steps": 0,
+            "success": success_rate(args.object, policy, args.eval_episodes, args.collision),
+            "zero_policy": zero,
+            "seconds": 0.0,
+        }
+    ]
     start = time.perf_counter()
     while trainer.env_steps < args.steps:
         trainer.run(min(args.steps, trainer.env_steps + args.eval_every))
         rate = success_rate(args.object, policy, args.eval_episodes, args.collision)
-        rows.append({"env_steps": trainer.env_steps, "success": rate, "zero_policy": zero,
-                     "seconds": time.perf_counter() - start})  # fmt: skip
+        rows.append(
+            {
+                "env_steps": trainer.env_steps,
+                "success": rate,
+                "zero_policy": zero,
+                "seconds": time.perf_counter() - start,
+            }
+        )
         print(rows[-1], flush=True)
     env.close()
     with (out / "curve.csv").open("w", newline="") as f:
@@ -108,8 +120,12 @@ def main() -> None:
         writer.writeheader()
         writer.writerows(rows)
     envelope.write_result(out / "run.json", {"args": vars(args), "rows": rows})
-    _plot(rows, zero, f"easy {args.object}: {config.rollouts_per_cycle} episodes/cycle, replay ratio "
-          f"{config.replay_ratio}", out / "curve.png")  # fmt: skip
+    _plot(
+        rows,
+        zero,
+        f"easy {args.object}: {config.rollouts_per_cycle} episodes/cycle, replay ratio {config.replay_ratio}",
+        out / "curve.png",
+    )
 
 
 if __name__ == "__main__":

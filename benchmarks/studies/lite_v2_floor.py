@@ -55,11 +55,14 @@ def main() -> None:  # noqa: D103
         start = time.perf_counter()
         per_object = {n: any_step_success(n, CANDIDATES[cand], args.episodes) for n in TEST_OBJECTS}
         total = args.episodes * len(TEST_OBJECTS)
-        out[cand] = {"env_kwargs": CANDIDATES[cand], "episodes_per_object": args.episodes,
-                     "any_step_success": sum(a for a, _ in per_object.values()) / total,
-                     "last_step_success": sum(b for _, b in per_object.values()) / total,
-                     "per_object_any_step": {n: a for n, (a, _) in per_object.items()},
-                     "wall_s": round(time.perf_counter() - start, 1)}  # fmt: skip
+        out[cand] = {
+            "env_kwargs": CANDIDATES[cand],
+            "episodes_per_object": args.episodes,
+            "any_step_success": sum(a for a, _ in per_object.values()) / total,
+            "last_step_success": sum(b for _, b in per_object.values()) / total,
+            "per_object_any_step": {n: a for n, (a, _) in per_object.items()},
+            "wall_s": round(time.perf_counter() - start, 1),
+        }
         print(f"{cand}: any-step {out[cand]['any_step_success']:.3f}, last-step {out[cand]['last_step_success']:.3f}")
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(out, indent=1) + "\n")

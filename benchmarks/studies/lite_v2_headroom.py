@@ -34,8 +34,15 @@ from dexbench.objects import LITE_TRAIN_OBJECTS
 HEADROOM_OBJECTS: tuple[str, ...] = ("pyramid", "rubiks_cube", "tomato_soup_can", "timer", "large_clamp", "flute")
 
 
-def _train(variant: str, run_dir: Path, objects: tuple[str, ...], seed: int, env_steps: int,
-           env_kwargs: dict[str, Any], budget: str) -> Path:  # fmt: skip
+def _train(
+    variant: str,
+    run_dir: Path,
+    objects: tuple[str, ...],
+    seed: int,
+    env_steps: int,
+    env_kwargs: dict[str, Any],
+    budget: str,
+) -> Path:
     from baselines.train import budget_config, train
 
     model = run_dir / "model.zip"
@@ -44,8 +51,18 @@ def _train(variant: str, run_dir: Path, objects: tuple[str, ...], seed: int, env
     config = budget_config(budget, variant, len(objects)).replace(total_env_steps=env_steps)
     kwargs = {k: v for k, v in env_kwargs.items() if k != "collision"}
     start = time.perf_counter()
-    train(variant, run_dir, objects=list(objects), config=config.replace(collision=env_kwargs["collision"]),
-          seed=seed, budget=budget, env_kwargs=kwargs, progress=False, log=lambda _: None, resume=True)  # fmt: skip
+    train(
+        variant,
+        run_dir,
+        objects=list(objects),
+        config=config.replace(collision=env_kwargs["collision"]),
+        seed=seed,
+        budget=budget,
+        env_kwargs=kwargs,
+        progress=False,
+        log=lambda _: None,
+        resume=True,
+    )
     (run_dir / "train_wall_s.txt").write_text(f"{time.perf_counter() - start:.1f}\n")
     return model
 
@@ -97,8 +114,12 @@ def _args() -> argparse.Namespace:
     parser.add_argument("--runs", type=Path, default=Path("runs/lite_v2_pilot"))
     parser.add_argument("--out", type=Path, default=Path("baselines/results/lite_v2_pilot"))
     parser.add_argument("--budget", default="lite", help="the training budget's cycle and networks (lite, lite2)")
-    parser.add_argument("--vanilla-runs", type=Path, help="take vanilla multi-task's runs from this folder (a "
-                        "sweep's runs/, multitask-lite-s<seed>) instead of training them; waits for each")  # fmt: skip
+    parser.add_argument(
+        "--vanilla-runs",
+        type=Path,
+        help="take vanilla multi-task's runs from this folder (a "
+        "sweep's runs/, multitask-lite-s<seed>) instead of training them; waits for each",
+    )
     return parser.parse_args()
 
 
@@ -107,9 +128,16 @@ def main() -> None:  # noqa: D103
     env_kwargs = CANDIDATES[args.candidate]
     root = args.runs / f"{args.candidate}-{args.env_steps}"
     summary_path = args.out / f"headroom-{args.candidate}-{args.env_steps}.json"
-    summary: dict[str, Any] = {"candidate": args.candidate, "env_kwargs": env_kwargs, "env_steps": args.env_steps,
-                               "episodes": args.episodes, "objects": list(HEADROOM_OBJECTS), "vanilla": {},
-                               "oracle": {}, "train_wall_s": {}}  # fmt: skip
+    summary: dict[str, Any] = {
+        "candidate": args.candidate,
+        "env_kwargs": env_kwargs,
+        "env_steps": args.env_steps,
+        "episodes": args.episodes,
+        "objects": list(HEADROOM_OBJECTS),
+        "vanilla": {},
+        "oracle": {},
+        "train_wall_s": {},
+    }
 
     def save() -> None:
         vanilla = {n: sum((summary["vanilla"][s][n] for s in summary["vanilla"]), []) for n in HEADROOM_OBJECTS}
@@ -131,8 +159,9 @@ def main() -> None:  # noqa: D103
             model = _wait_for(run_dir / "model.zip")
         else:
             model = _train(variant, run_dir, objects, seed, args.env_steps, env_kwargs, args.budget)
-        summary["train_wall_s"][run_dir.name] = float((run_dir / "train_wall_s.txt").read_text()) \
-            if (run_dir / "train_wall_s.txt").exists() else None  # fmt: skip
+        summary["train_wall_s"][run_dir.name] = (
+            float((run_dir / "train_wall_s.txt").read_text()) if (run_dir / "train_wall_s.txt").exists() else None
+        )
         evaluated = _evaluate(model, HEADROOM_OBJECTS if name is None else (name,), env_kwargs, args.episodes)
         if name is None:
             summary["vanilla"][str(seed)] = evaluated

@@ -23,17 +23,33 @@ from typing import Any
 _HULL = "convex_hull"
 CANDIDATES: dict[str, dict[str, Any]] = {
     "v1": {"collision": _HULL, "config": {"init_yaw_range": [0.0, 0.0], "goal_yaw_range": [0.3, 0.5]}},
-    "either_0.3-0.5": {"collision": _HULL, "config": {"init_yaw_range": [-math.pi, math.pi],
-                                                       "goal_yaw_range": [0.3, 0.5],
-                                                       "goal_mode": "relative_either_way"}},
-    "either_0.4-0.8": {"collision": _HULL, "config": {"init_yaw_range": [-math.pi, math.pi],
-                                                       "goal_yaw_range": [0.4, 0.8],
-                                                       "goal_mode": "relative_either_way"}},
-    "start0_either_0.4-0.8": {"collision": _HULL, "config": {"init_yaw_range": [0.0, 0.0],
-                                                              "goal_yaw_range": [0.4, 0.8],
-                                                              "goal_mode": "relative_either_way"}},
-    "either_0.6-1.0": {"collision": _HULL, "config": {"init_yaw_range": [-math.pi, math.pi],
-                                                       "goal_yaw_range": [0.6, 1.0],
-                                                       "goal_mode": "relative_either_way"}},
+    "either_0.3-0.5": {
+        "collision": _HULL,
+        "config": {
+            "init_yaw_range": [-math.pi, math.pi],
+            "goal_yaw_range": [0.3, 0.5],
+            "goal_mode": "relative_either_way",
+        },
+    },
+    "either_0.4-0.8": {
+        "collision": _HULL,
+        "config": {
+            "init_yaw_range": [-math.pi, math.pi],
+            "goal_yaw_range": [0.4, 0.8],
+            "goal_mode": "relative_either_way",
+        },
+    },
+    "start0_either_0.4-0.8": {
+        "collision": _HULL,
+        "config": {"init_yaw_range": [0.0, 0.0], "goal_yaw_range": [0.4, 0.8], "goal_mode": "relative_either_way"},
+    },
+    "either_0.6-1.0": {
+        "collision": _HULL,
+        "config": {
+            "init_yaw_range": [-math.pi, math.pi],
+            "goal_yaw_range": [0.6, 1.0],
+            "goal_mode": "relative_either_way",
+        },
+    },
     "full": {"collision": _HULL},
-}  # fmt: skip
+}

@@ -88,16 +88,22 @@ def main() -> None:
             coacd = f"{r[3]:.4f} ({r[3] / r[1]:.2f}x)" if r[3] is not None else "-"
             print(f"| {r[0]} | {r[1]:.4f} | {r[2]:.4f} ({r[2] / r[1]:.2f}x) | {coacd} | {r[4]:.4f} |")
     coacd_off = sum(1 for r in rows if r[3] is not None and abs(r[3] / r[1] - 1) > 0.10)
-    print(f"\nobjects off > 10% vs legacy: v1 convex_hull {len(off)} of {len(rows)}; "
-          f"v1 coacd {coacd_off} of {sum(r[3] is not None for r in rows)} cached; "
-          f"now {sum(abs(r[4] / r[1] - 1) > 0.10 for r in rows)} of {len(rows)} (both modes: one mass)")  # fmt: skip
+    print(
+        f"\nobjects off > 10% vs legacy: v1 convex_hull {len(off)} of {len(rows)}; "
+        f"v1 coacd {coacd_off} of {sum(r[3] is not None for r in rows)} cached; "
+        f"now {sum(abs(r[4] / r[1] - 1) > 0.10 for r in rows)} of {len(rows)} (both modes: one mass)"
+    )
     print(f"now max |mass/legacy - 1|: {max(abs(r[4] / r[1] - 1) for r in rows):.2e}")
-    print(f"principal inertia off > 10% vs legacy: v1 convex_hull {sum(r[7][0] > 0.10 for r in rows)} of {len(rows)}; "
-          f"now {sum(r[7][1] > 0.10 for r in rows)} (max now {max(r[7][1] for r in rows):.1e})")  # fmt: skip
+    print(
+        f"principal inertia off > 10% vs legacy: v1 convex_hull {sum(r[7][0] > 0.10 for r in rows)} of {len(rows)}; "
+        f"now {sum(r[7][1] > 0.10 for r in rows)} (max now {max(r[7][1] for r in rows):.1e})"
+    )
     print(f"full hull vertices: median {np.median([r[5] for r in rows]):.0f}, max {max(r[5] for r in rows)}")
     losses = np.array([r[6] for r in rows])
-    print(f"volume lost by the v1 {OLD_CAP}-vertex cap on the full hull: median {100 * np.median(losses):.1f}%, "
-          f"max {100 * losses.max():.1f}%")  # fmt: skip
+    print(
+        f"volume lost by the v1 {OLD_CAP}-vertex cap on the full hull: median {100 * np.median(losses):.1f}%, "
+        f"max {100 * losses.max():.1f}%"
+    )
 
 
 if __name__ == "__main__":

@@ -34,8 +34,14 @@ def rows_of(path: Path) -> list[tuple[str, int, int, int]]:
     out = []
     for result in doc["results"]:
         runs = result["runs"]
-        out.append((result["object"], sum(r["episodes"] for r in runs), sum(r["successes"] for r in runs),
-                    sum(r["successes_any_step"] for r in runs)))  # fmt: skip
+        out.append(
+            (
+                result["object"],
+                sum(r["episodes"] for r in runs),
+                sum(r["successes"] for r in runs),
+                sum(r["successes_any_step"] for r in runs),
+            )
+        )
     return out
 
 
@@ -46,20 +52,24 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     present = [(m, s) for m in METHODS for s in SETS if (args.folder / f"{m}-{s}.json").is_file()]
     if not present:
-        parser.error(f"{args.folder}: no <method>-<set>.json result files"
-                     " (run benchmarks/studies/reduced_comparison.sh)")  # fmt: skip
+        parser.error(
+            f"{args.folder}: no <method>-<set>.json result files (run benchmarks/studies/reduced_comparison.sh)"
+        )
     print("| method | objects | object | final success | 95% CI | any-step success |")
     print("|---|---|---|---|---|---|")
     for method, split in present:
         rows = rows_of(args.folder / f"{method}-{split}.json")
         for name, n, final, anyq in rows:
             lo, hi = wilson(final, n)
-            print(f"| {method} | {split} | {name} | {final / n:.2f} ({final}/{n}) | {lo:.2f}-{hi:.2f}"
-                  f" | {anyq / n:.2f} |")  # fmt: skip
+            print(
+                f"| {method} | {split} | {name} | {final / n:.2f} ({final}/{n}) | {lo:.2f}-{hi:.2f} | {anyq / n:.2f} |"
+            )
         n, final = sum(r[1] for r in rows), sum(r[2] for r in rows)
         lo, hi = wilson(final, n)
-        print(f"| {method} | {split} | **all** | **{final / n:.2f}** ({final}/{n}) | {lo:.2f}-{hi:.2f} |"
-              f" {sum(r[3] for r in rows) / n:.2f} |")  # fmt: skip
+        print(
+            f"| {method} | {split} | **all** | **{final / n:.2f}** ({final}/{n}) | {lo:.2f}-{hi:.2f} |"
+            f" {sum(r[3] for r in rows) / n:.2f} |"
+        )
     return 0
 
 

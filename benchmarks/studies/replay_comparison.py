@@ -31,8 +31,12 @@ SPLITS = ("test", "lite")
 def dexbench(*args: str, log: Path) -> None:
     """Run ``dexbench ARGS`` (this interpreter's), appending its output to ``log``."""
     with log.open("a") as out:
-        subprocess.run([sys.executable, "-c", "import sys; from dexbench.cli import main; sys.exit(main())", *args],
-                       check=True, stdout=out, stderr=subprocess.STDOUT)  # fmt: skip
+        subprocess.run(
+            [sys.executable, "-c", "import sys; from dexbench.cli import main; sys.exit(main())", *args],
+            check=True,
+            stdout=out,
+            stderr=subprocess.STDOUT,
+        )
 
 
 def one(out: Path, storage: str, seed: int) -> str:
@@ -41,13 +45,40 @@ def one(out: Path, storage: str, seed: int) -> str:
     log = out / f"{run.name}.log"
     if not (run / "model.zip").is_file():
         resume = ["--resume"] if (run / "state.json").is_file() else []
-        dexbench("train", "multitask", "--budget", "lite", "--seed", str(seed), "--replay", storage, "--run-dir",
-                 str(run), "--no-progress", *resume, log=log)  # fmt: skip
+        dexbench(
+            "train",
+            "multitask",
+            "--budget",
+            "lite",
+            "--seed",
+            str(seed),
+            "--replay",
+            storage,
+            "--run-dir",
+            str(run),
+            "--no-progress",
+            *resume,
+            log=log,
+        )
     for split in SPLITS:
         result = out / f"{run.name}-{split}.json"
         if not result.is_file():
-            dexbench("eval", "--policy", str(run / "model.zip"), "--trust-policy-code", "--track", "lite", "--split",
-                     split, "--jobs", "1", "--quiet", "--out", str(result), log=log)  # fmt: skip (its own runs)
+            dexbench(
+                "eval",
+                "--policy",
+                str(run / "model.zip"),
+                "--trust-policy-code",
+                "--track",
+                "lite",
+                "--split",
+                split,
+                "--jobs",
+                "1",
+                "--quiet",
+                "--out",
+                str(result),
+                log=log,
+            )  # fmt: skip (its own runs)
     return run.name
 
 
@@ -68,8 +99,10 @@ def table(out: Path, seeds: list[int]) -> str:
     """Markdown: final-success IQM per storage, split and seed, and over the seeds' runs (95% stratified CI)."""
     from dexbench.eval.stats import iqm, probability_of_improvement, stratified_bootstrap_ci
 
-    lines = ["| replay storage | split | " + " | ".join(f"seed {s}" for s in seeds) + " | IQM over the runs [95% CI] |",
-             "|---|---|" + "---|" * (len(seeds) + 1)]  # fmt: skip
+    lines = [
+        "| replay storage | split | " + " | ".join(f"seed {s}" for s in seeds) + " | IQM over the runs [95% CI] |",
+        "|---|---|" + "---|" * (len(seeds) + 1),
+    ]
     for storage in STORAGES:
         for split in SPLITS:
             cells = []
@@ -79,14 +112,17 @@ def table(out: Path, seeds: list[int]) -> str:
             runs = _matrix(out, storage, split, seeds)
             ci = None if runs is None else stratified_bootstrap_ci(runs, iqm)
             pooled = "-" if ci is None else f"{ci.estimate:.3f} [{ci.low:.3f}, {ci.high:.3f}]"
-            lines.append(f"| {storage} | {'held-out' if split == 'test' else 'training'} | {' | '.join(cells)} | "
-                         f"{pooled} |")  # fmt: skip
+            lines.append(
+                f"| {storage} | {'held-out' if split == 'test' else 'training'} | {' | '.join(cells)} | {pooled} |"
+            )
     for split in SPLITS:
         x, y = _matrix(out, "original", split, seeds), _matrix(out, "once", split, seeds)
         if x is not None and y is not None:
             p = probability_of_improvement(x, y)
-            lines.append(f"\nP(original > once), {'held-out' if split == 'test' else 'training'} objects: "
-                         f"{p.estimate:.2f} [{p.low:.2f}, {p.high:.2f}]")  # fmt: skip
+            lines.append(
+                f"\nP(original > once), {'held-out' if split == 'test' else 'training'} objects: "
+                f"{p.estimate:.2f} [{p.low:.2f}, {p.high:.2f}]"
+            )
     return "\n".join(lines)
 
 

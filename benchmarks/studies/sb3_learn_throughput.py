@@ -48,12 +48,19 @@ def measure_old(commit: str, steps: int) -> dict[str, Any]:
     root = Path(__file__).resolve().parents[2]
     with tempfile.TemporaryDirectory(prefix="dexbench-old-") as tmp:
         paths = ["baselines", "dexbench", "dexbench_assets"]
-        archive = subprocess.run(["git", "-C", str(root), "archive", commit, *paths], check=True,
-                                 capture_output=True).stdout  # fmt: skip
+        archive = subprocess.run(
+            ["git", "-C", str(root), "archive", commit, *paths], check=True, capture_output=True
+        ).stdout
         subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
         env = dict(os.environ, PYTHONPATH=tmp)
-        out = subprocess.run([sys.executable, "-c", OLD_SNIPPET, str(steps)], env=env, check=True, capture_output=True,
-                             text=True, cwd=tmp).stdout  # fmt: skip
+        out = subprocess.run(
+            [sys.executable, "-c", OLD_SNIPPET, str(steps)],
+            env=env,
+            check=True,
+            capture_output=True,
+            text=True,
+            cwd=tmp,
+        ).stdout
     return {"commit": commit, **json.loads(out.strip().splitlines()[-1])}
 
 
@@ -72,11 +79,17 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(1)
     new = measure_loop("oracle", ["cube"], sized_config("paper", "oracle", 1, args.rollouts, "cpu"), args.cycles)
     old = measure_old(args.old_commit, args.old_steps)
-    doc = {"new": new, "old": old, "speedup_paper_oracle_cube": new["env_steps_per_s"] / old["env_steps_per_s"],
-           "speedup_paper_oracle_cube_cpu_time": new["env_steps_per_cpu_s"] / old["env_steps_per_cpu_s"]}  # fmt: skip
+    doc = {
+        "new": new,
+        "old": old,
+        "speedup_paper_oracle_cube": new["env_steps_per_s"] / old["env_steps_per_s"],
+        "speedup_paper_oracle_cube_cpu_time": new["env_steps_per_cpu_s"] / old["env_steps_per_cpu_s"],
+    }
     print(json.dumps(new), json.dumps(old), sep="\n")
-    print(f"speed-up {doc['speedup_paper_oracle_cube']:.2f}x (wall), "
-          f"{doc['speedup_paper_oracle_cube_cpu_time']:.2f}x (CPU time)")  # fmt: skip
+    print(
+        f"speed-up {doc['speedup_paper_oracle_cube']:.2f}x (wall), "
+        f"{doc['speedup_paper_oracle_cube_cpu_time']:.2f}x (CPU time)"
+    )
     if args.out is not None:
         envelope.write_result(args.out, doc)
     return 0

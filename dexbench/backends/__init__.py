@@ -33,6 +33,4 @@ def backend_class(name: str) -> type:
     except ModuleNotFoundError as err:
         if name not in EXTRAS or (err.name or "").startswith("dexbench"):
             raise
-        raise ImportError(
-            f"backend={name!r} needs {err.name}: pip install \"dexbench[{EXTRAS[name]}]\""
-        ) from None
+        raise ImportError(f'backend={name!r} needs {err.name}: pip install "dexbench[{EXTRAS[name]}]"') from None

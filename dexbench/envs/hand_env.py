@@ -69,8 +69,10 @@ def check_registered(registered: Mapping[str, Any] | None, actual: Mapping[str, 
         return
     for key, value in registered.items():
         if key != "id" and key in actual and actual[key] != value:
-            raise ValueError(f"{registered.get('id', 'this id')} is the env of {key}={value!r}, not "
-                             f"{key}={actual[key]!r}: make {suggestion} instead")  # fmt: skip
+            raise ValueError(
+                f"{registered.get('id', 'this id')} is the env of {key}={value!r}, not "
+                f"{key}={actual[key]!r}: make {suggestion} instead"
+            )
 
 
 def reset_error(name: str, sim: ObjectSim, config: TaskConfig) -> ResetError:
@@ -132,16 +134,25 @@ class DexHandEnv(gym.Env):
         self.task = get_task(task)
         self.version = self.task.version if version is None else version
         self.dynamics = self.task.dynamics_of(self.version)
-        check_registered(_registered, {"object_name": object_name, "version": self.version, "task": self.task.name},
-                         repr(self.task.env_id(str(object_name), self.version)))  # fmt: skip
+        check_registered(
+            _registered,
+            {"object_name": object_name, "version": self.version, "task": self.task.name},
+            repr(self.task.env_id(str(object_name), self.version)),
+        )
         check_reward_type(reward_type)
         check_render_args(render_mode, width, height, self.metadata["render_modes"])
         check_collision_mode(collision)
         self._init_kwargs = dict(
-            object_name=object_name, collision=collision, reward_type=reward_type, config=config,
-            render_mode=render_mode, width=width, height=height, task=self.task.name,
+            object_name=object_name,
+            collision=collision,
+            reward_type=reward_type,
+            config=config,
+            render_mode=render_mode,
+            width=width,
+            height=height,
+            task=self.task.name,
             **({} if self.version == self.task.version else {"version": self.version}),
-        )  # fmt: skip
+        )
         self.config = self.task.config(config)
         self.reward_type = reward_type
         self.collision = collision
@@ -375,7 +386,6 @@ class DexHandEnv(gym.Env):
             self._np_random.bit_generator.state = state["np_random"]
         self._set_extra_state(state.get("extra", {}))
         self._reset_done = state.get("reset_done", True)
-
 
 
 #: The rotate task's env under its name before task families (the same class; ``task`` defaults to rotate).

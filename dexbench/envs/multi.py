@@ -64,8 +64,11 @@ class DexHandMultiEnv(DexHandEnv):
         self._next_index = 0
         super().__init__(names[0], **env_kwargs)
         self._init_kwargs = {
-            "objects": objects, "object_sampling": object_sampling, **env_kwargs, "task": self.task.name,
-        }  # fmt: skip
+            "objects": objects,
+            "object_sampling": object_sampling,
+            **env_kwargs,
+            "task": self.task.name,
+        }
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None

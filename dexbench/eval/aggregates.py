@@ -26,8 +26,9 @@ def score_matrix(per_object: list[dict[str, Any]], key: str = "successes") -> np
 def _rate_metric(scores: np.ndarray) -> dict[str, Any]:
     out = {}
     for name, metric in stats.METRICS.items():
-        ci = stats.stratified_bootstrap_ci(scores, metric, reps=BOOTSTRAP["reps"], level=BOOTSTRAP["level"],
-                                           seed=BOOTSTRAP["seed"])  # fmt: skip
+        ci = stats.stratified_bootstrap_ci(
+            scores, metric, reps=BOOTSTRAP["reps"], level=BOOTSTRAP["level"], seed=BOOTSTRAP["seed"]
+        )
         out[name] = {"estimate": ci.estimate, "ci": [ci.low, ci.high]}
     return out
 

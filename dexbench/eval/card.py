@@ -169,8 +169,9 @@ def strict_json_loads(text: str | bytes) -> Any:
 
     The one strict parser of the eval package: policy cards, result files, ``--hyperparameters``.
     """
-    return json.loads(text, parse_constant=_reject_constant, parse_float=_finite_float,
-                      object_pairs_hook=_no_duplicate_keys)  # fmt: skip
+    return json.loads(
+        text, parse_constant=_reject_constant, parse_float=_finite_float, object_pairs_hook=_no_duplicate_keys
+    )
 
 
 def _fail(name: str, message: str) -> None:
@@ -279,8 +280,12 @@ def _check_hyperparameters(card: dict[str, Any]) -> None:
 
 
 CHECKS: tuple[Callable[[dict[str, Any]], None], ...] = (
-    _check_identity, _check_observation, _check_env, _check_training, _check_hyperparameters,
-)  # fmt: skip
+    _check_identity,
+    _check_observation,
+    _check_env,
+    _check_training,
+    _check_hyperparameters,
+)
 
 
 def _check(card: dict[str, Any]) -> None:
@@ -289,6 +294,11 @@ def _check(card: dict[str, Any]) -> None:
 
 
 __all__ = [
-    "CARD_FILE", "CARD_FORMAT", "PolicyCard", "PolicyCardError", "card_beside", "check_json_value",
+    "CARD_FILE",
+    "CARD_FORMAT",
+    "PolicyCard",
+    "PolicyCardError",
+    "card_beside",
+    "check_json_value",
     "check_point_cloud_settings",
-]  # fmt: skip
+]

@@ -85,8 +85,10 @@ def _cards(policies: list[str]) -> list[PolicyCard | None]:
     for spec, card in zip(policies, cards, strict=True):
         differ = [f for f in SHARED_CARD_FIELDS if card and first and getattr(card, f) != getattr(first, f)]
         if differ:
-            raise ValueError(f"--policy {spec}: its card differs from the first run's in {differ}; the runs of "
-                             "one submission are one method (same settings, different training seeds)")  # fmt: skip
+            raise ValueError(
+                f"--policy {spec}: its card differs from the first run's in {differ}; the runs of "
+                "one submission are one method (same settings, different training seeds)"
+            )
     return cards
 
 
@@ -95,8 +97,10 @@ def _task(args: argparse.Namespace, card: PolicyCard | None) -> str:
     stated = card.task if card else None
     task = args.task or stated or DEFAULT_TASK
     if stated is not None and task != stated:
-        raise ValueError(f"--task {task}: the policy card of {args.policy[0]} states it was trained on task "
-                         f"{stated!r}; evaluate it with --task {stated}")  # fmt: skip
+        raise ValueError(
+            f"--task {task}: the policy card of {args.policy[0]} states it was trained on task "
+            f"{stated!r}; evaluate it with --task {stated}"
+        )
     return task
 
 
@@ -104,8 +108,9 @@ def _track_settings(track: str) -> EvalSettings:
     """The track's evaluation settings (those of a policy without a card)."""
     spec = TRACKS[track]
     kwargs = dict(spec.env_kwargs)
-    return EvalSettings(episodes=spec.episodes, max_steps=spec.max_steps, collision=kwargs.pop("collision"),
-                        env_kwargs=kwargs)  # fmt: skip
+    return EvalSettings(
+        episodes=spec.episodes, max_steps=spec.max_steps, collision=kwargs.pop("collision"), env_kwargs=kwargs
+    )
 
 
 def _settings(args: argparse.Namespace, card: PolicyCard | None) -> EvalSettings:
@@ -165,8 +170,9 @@ def _training_objects(value: str | None, cards: list[PolicyCard | None]) -> str 
     else:
         names = tuple(n for n in re.split(r"[,\s]+", value.strip()) if n)
         if not names or len(set(names)) != len(names):
-            raise ValueError(f"--training-objects {value!r:.100}: none | train | test | all | lite | distinct object "
-                             "names")  # fmt: skip
+            raise ValueError(
+                f"--training-objects {value!r:.100}: none | train | test | all | lite | distinct object names"
+            )
         objects_of(list(names))  # unknown names: a clear error naming the closest
     for split, members in SPLITS.items():
         if names == tuple(members):
@@ -184,8 +190,9 @@ def _hyperparameters(value: str | None, card: PolicyCard | None) -> dict[str, An
     except RecursionError:
         raise ValueError("--hyperparameters: JSON nested too deeply") from None
     except ValueError as err:
-        raise ValueError(f"--hyperparameters is not valid JSON ({err}); give an object, e.g. '{{\"lr\": 0.001}}'") \
-            from None
+        raise ValueError(
+            f"--hyperparameters is not valid JSON ({err}); give an object, e.g. '{{\"lr\": 0.001}}'"
+        ) from None
     if not isinstance(parsed, dict):
         raise ValueError(f"--hyperparameters must be a JSON object, got {type(parsed).__name__}")
     try:
@@ -201,24 +208,37 @@ def _method(args: argparse.Namespace, cards: list[PolicyCard | None]) -> MethodI
     fallback = fallback.strip("-. ")[:80] or "policy"
     name = args.method_name or (card.method_name if card else fallback)
     algorithm = args.algorithm or (card.algorithm if card else "sb3" if spec.endswith(".zip") else fallback[:64])
-    return MethodInfo(name=_text("--method-name", name, METHOD_NAME_PATTERN),
-                      algorithm=_text("--algorithm", algorithm, LABEL_PATTERN),
-                      training_objects=_training_objects(args.training_objects, cards),
-                      hyperparameters=_hyperparameters(args.hyperparameters, card))  # fmt: skip
+    return MethodInfo(
+        name=_text("--method-name", name, METHOD_NAME_PATTERN),
+        algorithm=_text("--algorithm", algorithm, LABEL_PATTERN),
+        training_objects=_training_objects(args.training_objects, cards),
+        hyperparameters=_hyperparameters(args.hyperparameters, card),
+    )
 
 
 def _runs(args: argparse.Namespace, cards: list[PolicyCard | None]) -> list[RunRecord]:
     runs: list[RunRecord] = []
     for spec, card in zip(args.policy, cards, strict=True):
-        steps = args.training_env_steps if args.training_env_steps is not None else (
-            card.training["env_steps"] if card else 0)  # fmt: skip
+        steps = (
+            args.training_env_steps
+            if args.training_env_steps is not None
+            else (card.training["env_steps"] if card else 0)
+        )
         digest = model_sha256(spec)
         same = [run.policy for run in runs if digest is not None and run.model_sha256 == digest]
         if same:
-            raise ValueError(f"--policy {spec}: the same model as --policy {same[0]} (identical file); each "
-                             "training run is its own model, given once")  # fmt: skip
-        runs.append(RunRecord(policy=spec, training_seed=card.training["seed"] if card else None,
-                              training_env_steps=int(steps), model_sha256=digest))  # fmt: skip
+            raise ValueError(
+                f"--policy {spec}: the same model as --policy {same[0]} (identical file); each "
+                "training run is its own model, given once"
+            )
+        runs.append(
+            RunRecord(
+                policy=spec,
+                training_seed=card.training["seed"] if card else None,
+                training_env_steps=int(steps),
+                model_sha256=digest,
+            )
+        )
     return runs
 
 
@@ -229,8 +249,10 @@ def check_track(track: str, method: MethodInfo, runs: list[RunRecord]) -> None:
     """
     issues = training_issues(track, method.training_objects, [run.training_env_steps for run in runs])
     if issues:
-        raise ValueError(f"--track {track}: the declared training does not fit the track: {'; '.join(issues)} "
-                         "(from the policy cards, or --training-objects / --training-env-steps)")  # fmt: skip
+        raise ValueError(
+            f"--track {track}: the declared training does not fit the track: {'; '.join(issues)} "
+            "(from the policy cards, or --training-objects / --training-env-steps)"
+        )
 
 
 def _inputs(policies: list[str]) -> tuple[Path, ...]:
@@ -241,27 +263,50 @@ def _inputs(policies: list[str]) -> tuple[Path, ...]:
 def _preview(request: EvalRequest) -> None:
     """Validate the result's metadata now (a one-object mock of the result): no limit is found after the work."""
     name = request.objects[0]
-    unit = {"episodes": request.settings.episodes, "successes": 0, "successes_any_step": 0, "drops": 0,
-            "final_rotation_error": [3.0] * request.settings.episodes}  # fmt: skip
-    mock = [{"object": name, "env_id": request.settings.env_id(name), "asset_sha256": None,
-             "episode_seeds": episode_seeds(name, request.settings.episodes),
-             "runs": [{"run": r, **unit} for r in range(len(request.runs))]}]  # fmt: skip
-    doc = build_result(mock, request.settings, split="custom", method=request.method, runs=request.runs,
-                       compute_notes=request.compute_notes, command=request.command, track=request.track)  # fmt: skip
+    unit = {
+        "episodes": request.settings.episodes,
+        "successes": 0,
+        "successes_any_step": 0,
+        "drops": 0,
+        "final_rotation_error": [3.0] * request.settings.episodes,
+    }
+    mock = [
+        {
+            "object": name,
+            "env_id": request.settings.env_id(name),
+            "asset_sha256": None,
+            "episode_seeds": episode_seeds(name, request.settings.episodes),
+            "runs": [{"run": r, **unit} for r in range(len(request.runs))],
+        }
+    ]
+    doc = build_result(
+        mock,
+        request.settings,
+        split="custom",
+        method=request.method,
+        runs=request.runs,
+        compute_notes=request.compute_notes,
+        command=request.command,
+        track=request.track,
+    )
     try:
         validate_result(doc, "the result")
     except ResultValidationError as err:
         first = err.issues[0]
-        raise ValueError(f"the result would be refused: {first.path}: {first.message} (rule: {first.rule}); "
-                         "fix the argument or card that sets it") from None  # fmt: skip
+        raise ValueError(
+            f"the result would be refused: {first.path}: {first.message} (rule: {first.rule}); "
+            "fix the argument or card that sets it"
+        ) from None
 
 
 def _sources(args: argparse.Namespace, card: PolicyCard | None) -> dict[str, str]:
     """Where each setting of the evaluation came from: its flag, else the policy card, else the track."""
     fallback = "from the policy card" if card else "the track's default"
-    out = {"episodes_per_object": "from --episodes" if args.episodes is not None else fallback,
-           "max_steps": "from --max-steps" if args.max_steps is not None else fallback,
-           "env_kwargs.collision": "from --collision" if args.collision is not None else fallback}  # fmt: skip
+    out = {
+        "episodes_per_object": "from --episodes" if args.episodes is not None else fallback,
+        "max_steps": "from --max-steps" if args.max_steps is not None else fallback,
+        "env_kwargs.collision": "from --collision" if args.collision is not None else fallback,
+    }
     for key in card.env_kwargs if card else ():
         out.setdefault(f"env_kwargs.{key}", "from the policy card")
     return out
@@ -289,8 +334,10 @@ def unranked_reasons(doc: dict[str, Any], sources: dict[str, str] | None = None)
     reasons = []
     if split not in ranked_splits(track):
         kind = "an object list" if split == "custom" else "a split"
-        reasons.append(f"split={split}, {kind} the {track} track does not rank (it ranks the "
-                       f"{', '.join(ranked_splits(track))} splits)")  # fmt: skip
+        reasons.append(
+            f"split={split}, {kind} the {track} track does not rank (it ranks the "
+            f"{', '.join(ranked_splits(track))} splits)"
+        )
     if not track_offers(track, doc["task"]["family"]):
         reasons.append(f"the {track} track has no table for task {doc['task']['family']!r}")
     reasons.extend(declared_training_issues(doc))
@@ -356,8 +403,7 @@ def prepare_request(args: argparse.Namespace, objects: tuple[str, ...]) -> EvalR
     method = _method(args, cards)
     explicit = getattr(args, "track", None) is not None
     settings, runs = _settings(args, cards[0]), _runs(args, cards)
-    if not explicit and training_issues(args.track, method.training_objects,
-                                        [run.training_env_steps for run in runs]):  # fmt: skip
+    if not explicit and training_issues(args.track, method.training_objects, [run.training_env_steps for run in runs]):
         args.track = DEFAULT_TRACK  # inferred from the settings, but the training breaks its rules: unranked there
         settings = _settings(args, cards[0])
     track = args.track
@@ -369,11 +415,20 @@ def prepare_request(args: argparse.Namespace, objects: tuple[str, ...]) -> EvalR
         check_out_path(progress, "--out (its progress file)", inputs=inputs)
     command = args.command_line if args.command_line is not None else "dexbench " + shlex.join(args.argv)
     request = EvalRequest(
-        policies=list(args.policy), objects=objects, split="custom" if args.objects else args.split,
-        settings=settings, method=method, runs=runs, track=track,
+        policies=list(args.policy),
+        objects=objects,
+        split="custom" if args.objects else args.split,
+        settings=settings,
+        method=method,
+        runs=runs,
+        track=track,
         command=_one_line("the command line", command, MAX_COMMAND),
-        compute_notes=notes, out=out, progress_file=progress, inputs=inputs, sources=_sources(args, cards[0]),
-    )  # fmt: skip
+        compute_notes=notes,
+        out=out,
+        progress_file=progress,
+        inputs=inputs,
+        sources=_sources(args, cards[0]),
+    )
     _preview(request)
     return request
 
@@ -381,16 +436,27 @@ def prepare_request(args: argparse.Namespace, objects: tuple[str, ...]) -> EvalR
 def write_request_result(request: EvalRequest, per_object: list[dict[str, Any]], wall: float, jobs: int) -> None:
     """Build, validate and atomically write the result; drop the progress file; print a one-line summary."""
     episodes = len(request.objects) * len(request.runs) * request.settings.episodes
-    doc = build_result(per_object, request.settings, split=request.split, method=request.method, runs=request.runs,
-                       compute_notes=request.compute_notes, command=request.command, track=request.track,
-                       timing={"wall_s": wall, "episodes_per_s": episodes / max(wall, 1e-9), "jobs": jobs})  # fmt: skip
+    doc = build_result(
+        per_object,
+        request.settings,
+        split=request.split,
+        method=request.method,
+        runs=request.runs,
+        compute_notes=request.compute_notes,
+        command=request.command,
+        track=request.track,
+        timing={"wall_s": wall, "episodes_per_s": episodes / max(wall, 1e-9), "jobs": jobs},
+    )
     validate_result(doc, str(request.out))  # never write a file the leaderboard would refuse
     write_output(request.out, json.dumps(doc, indent=1, allow_nan=False) + "\n", inputs=request.inputs)
     if request.progress_file is not None:
         Path(request.progress_file).unlink(missing_ok=True)
     fs = doc["aggregates"]["final_success"]
-    print(f"{request.out}: {len(request.objects)} objects x {len(request.runs)} runs x {request.settings.episodes} "
-          f"episodes in {wall:.1f} s ({episodes / max(wall, 1e-9):.2f} episodes/s); final success mean "
-          f"{fs['mean']['estimate']:.3f}, IQM {fs['iqm']['estimate']:.3f} [{fs['iqm']['ci'][0]:.3f}, "
-          f"{fs['iqm']['ci'][1]:.3f}]", file=sys.stderr)  # fmt: skip
+    print(
+        f"{request.out}: {len(request.objects)} objects x {len(request.runs)} runs x {request.settings.episodes} "
+        f"episodes in {wall:.1f} s ({episodes / max(wall, 1e-9):.2f} episodes/s); final success mean "
+        f"{fs['mean']['estimate']:.3f}, IQM {fs['iqm']['estimate']:.3f} [{fs['iqm']['ci'][0]:.3f}, "
+        f"{fs['iqm']['ci'][1]:.3f}]",
+        file=sys.stderr,
+    )
     print(f"{request.out}: {ranking_line(doc, request.sources)}", file=sys.stderr)

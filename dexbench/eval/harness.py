@@ -50,8 +50,6 @@ RESERVED_ENV_KWARGS = ("collision", "max_episode_steps", "render_mode")
 ENV_KWARGS = ("reward_type", "config", "width", "height")
 
 
-
-
 @dataclass(frozen=True)
 class EvalSettings:
     """Evaluation settings (defaults: the protocol's, :mod:`dexbench.eval.protocol`).
@@ -106,8 +104,13 @@ class EvalSettings:
     def from_card(cls, card: PolicyCard, **overrides: Any) -> EvalSettings:
         """Settings for a trained policy: its task (if stated), observation, cloud settings and env kwargs."""
         env_kwargs = {k: v for k, v in card.env_kwargs.items() if k != "collision"}
-        values = {"collision": card.collision, "observation": card.observation, "point_cloud": card.point_cloud,
-                  "env_kwargs": env_kwargs, **({"task": card.task} if card.task else {})}  # fmt: skip
+        values = {
+            "collision": card.collision,
+            "observation": card.observation,
+            "point_cloud": card.point_cloud,
+            "env_kwargs": env_kwargs,
+            **({"task": card.task} if card.task else {}),
+        }
         return cls(**{**values, **overrides})
 
     def env_id(self, object_name: str) -> str:
@@ -120,9 +123,15 @@ class EvalSettings:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-friendly form."""
-        return {"task": self.task, "episodes": self.episodes, "max_steps": self.max_steps, "collision": self.collision,
-                "observation": self.observation, "point_cloud": self.point_cloud,
-                "env_kwargs": dict(self.env_kwargs)}  # fmt: skip
+        return {
+            "task": self.task,
+            "episodes": self.episodes,
+            "max_steps": self.max_steps,
+            "collision": self.collision,
+            "observation": self.observation,
+            "point_cloud": self.point_cloud,
+            "env_kwargs": dict(self.env_kwargs),
+        }
 
 
 def check_env_kwargs(env_kwargs: Mapping[str, Any], task: str) -> None:
@@ -131,8 +140,10 @@ def check_env_kwargs(env_kwargs: Mapping[str, Any], task: str) -> None:
 
     for key in ("object_name", "task"):
         if key in env_kwargs:
-            raise ValueError(f"env_kwargs must not set {key!r}: the harness sets it for every unit (the objects "
-                             "and the task are evaluation settings)")  # fmt: skip
+            raise ValueError(
+                f"env_kwargs must not set {key!r}: the harness sets it for every unit (the objects "
+                "and the task are evaluation settings)"
+            )
     unknown = sorted(set(map(str, env_kwargs)) - set(ENV_KWARGS) - set(RESERVED_ENV_KWARGS))
     if unknown:
         raise ValueError(f"env_kwargs: unknown env kwarg(s) {unknown}; an evaluation env takes {list(ENV_KWARGS)}")
@@ -176,8 +187,9 @@ def make_policy(policy: PolicyLike, env: Any, run: int, object_name: str) -> Pol
     if not isinstance(policy, str):
         return check_policy(policy, policy_label(policy))
     factory = load_policy_factory(policy)
-    made = guarded(policy, "its factory", factory, env.observation_space, env.action_space,
-                   policy_seed(run, object_name))  # fmt: skip
+    made = guarded(
+        policy, "its factory", factory, env.observation_space, env.action_space, policy_seed(run, object_name)
+    )
     return check_policy(made, policy)
 
 
@@ -193,8 +205,10 @@ def guarded(label: str, what: str, fn: Callable[..., Any], *args: Any) -> Any:
     except PolicyError:
         raise
     except StepTimeout:
-        raise PolicyError(f"policy {label!r}: {what} took longer than {STEP_WATCH.limit:g} s (the per-step time "
-                          "limit, dexbench eval --step-timeout)") from None  # fmt: skip
+        raise PolicyError(
+            f"policy {label!r}: {what} took longer than {STEP_WATCH.limit:g} s (the per-step time "
+            "limit, dexbench eval --step-timeout)"
+        ) from None
     except KeyboardInterrupt:
         raise
     except BaseException as err:  # noqa: BLE001 - see the docstring
@@ -231,14 +245,16 @@ def checked_action(label: str, action: Any, shape: tuple[int, ...]) -> np.ndarra
     except OverflowError:
         raise PolicyError(f"policy {label!r} returned action values too large for a float64") from None
     except (Exception, RecursionError) as err:  # noqa: BLE001 - a policy's __array__ may raise anything
-        raise PolicyError(f"policy {label!r} returned a non-numeric action ({type(err).__name__}: "
-                          f"{_first_line(err)})") from None  # fmt: skip
+        raise PolicyError(
+            f"policy {label!r} returned a non-numeric action ({type(err).__name__}: {_first_line(err)})"
+        ) from None
     if values.shape != shape:
         raise PolicyError(f"policy {label!r} returned an action of shape {values.shape}, expected {shape}")
     bad = np.flatnonzero(~np.isfinite(values.reshape(-1)))
     if bad.size:
-        raise PolicyError(f"policy {label!r} returned non-finite action values (NaN/inf) at indices "
-                          f"{bad.tolist()[:10]}")  # fmt: skip
+        raise PolicyError(
+            f"policy {label!r} returned non-finite action values (NaN/inf) at indices {bad.tolist()[:10]}"
+        )
     return np.clip(values, -1.0, 1.0)
 
 
@@ -297,9 +313,13 @@ class LockstepEnvs:
     def step(self, actions: np.ndarray) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
         """Step every env with its row of ``actions``."""
         results = [env.step(a) for env, a in zip(self.envs, actions, strict=True)]
-        return (self._stack([r[0] for r in results]), np.array([r[1] for r in results]),
-                np.array([r[2] for r in results]), np.array([r[3] for r in results]),
-                self._infos([r[4] for r in results]))  # fmt: skip
+        return (
+            self._stack([r[0] for r in results]),
+            np.array([r[1] for r in results]),
+            np.array([r[2] for r in results]),
+            np.array([r[3] for r in results]),
+            self._infos([r[4] for r in results]),
+        )
 
     @staticmethod
     def _infos(infos: list[dict[str, Any]]) -> dict[str, np.ndarray]:
@@ -307,11 +327,18 @@ class LockstepEnvs:
         return {k: np.array([info[k] for info in infos]) for k in keys if k in infos[0]}
 
 
-def _vector_episodes(agent: Policy, object_name: str, settings: EvalSettings, seeds: list[int],
-                     label: str) -> list[tuple[bool, bool, bool, float]]:  # fmt: skip
-    vec = vector_env_class()(num_envs=len(seeds), task=settings.task, object_name=object_name,
-                             max_episode_steps=settings.max_steps, nthread=1, autoreset_mode="Disabled",
-                             **settings.make_kwargs())  # fmt: skip
+def _vector_episodes(
+    agent: Policy, object_name: str, settings: EvalSettings, seeds: list[int], label: str
+) -> list[tuple[bool, bool, bool, float]]:
+    vec = vector_env_class()(
+        num_envs=len(seeds),
+        task=settings.task,
+        object_name=object_name,
+        max_episode_steps=settings.max_steps,
+        nthread=1,
+        autoreset_mode="Disabled",
+        **settings.make_kwargs(),
+    )
     if settings.observation == "point_cloud":
         from dexbench.vector.point_cloud import BatchedPointCloudObservation
 
@@ -329,14 +356,17 @@ def _batched_episodes(agent: Policy, vec: Any, seeds: list[int], label: str) -> 
     n = len(seeds)
     any_success, dropped, done = np.zeros(n, bool), np.zeros(n, bool), np.zeros(n, bool)
     while not done.all():
-        actions = checked_action(label, guarded(label, "act_batch()", agent.act_batch, obs),
-                                 (n, *vec.single_action_space.shape))  # fmt: skip
+        actions = checked_action(
+            label, guarded(label, "act_batch()", agent.act_batch, obs), (n, *vec.single_action_space.shape)
+        )
         obs, _, terminated, truncated, info = vec.step(actions.astype(vec.single_action_space.dtype))
         any_success |= info["is_success"].astype(bool)
         dropped |= info["dropped"].astype(bool)
         done |= terminated | truncated
-    return [(bool(info["is_success"][i]), bool(any_success[i]), bool(dropped[i]), float(info["rotation_error"][i]))
-            for i in range(n)]  # fmt: skip
+    return [
+        (bool(info["is_success"][i]), bool(any_success[i]), bool(dropped[i]), float(info["rotation_error"][i]))
+        for i in range(n)
+    ]
 
 
 def _unit_record(run: int, n_episodes: int, episodes: list[tuple[bool, bool, bool, float]]) -> dict[str, Any]:
@@ -431,8 +461,11 @@ def _evaluate(
         if isinstance(policy, str):
             load_policy_factory(policy)  # fail fast on a bad spec
     key = fingerprint(evaluation_identity(runs, objects, settings))
-    store = Progress(None if in_memory or progress_file is None else Path(progress_file), key,
-                     checker=lambda name, unit: unit_problem(name, unit, len(runs), objects, settings))  # fmt: skip
+    store = Progress(
+        None if in_memory or progress_file is None else Path(progress_file),
+        key,
+        checker=lambda name, unit: unit_problem(name, unit, len(runs), objects, settings),
+    )
     units = [(run, name) for name in objects for run in range(len(runs))]
     todo = [(r, n) for r, n in units if f"{r}/{n}" not in store.units]
     report = _reporter(progress, len(units), len(units) - len(todo))
@@ -442,8 +475,7 @@ def _evaluate(
             report(f"run {run} on {name}: {unit['successes']}/{unit['episodes']} successes")
     finally:
         report(close=True)
-    return [_object_record(name, settings, [store.units[f"{r}/{name}"] for r in range(len(runs))])
-            for name in objects]  # fmt: skip
+    return [_object_record(name, settings, [store.units[f"{r}/{name}"] for r in range(len(runs))]) for name in objects]
 
 
 def evaluation_identity(runs: list[PolicyLike], objects: list[str], settings: EvalSettings) -> dict[str, Any]:
@@ -453,24 +485,36 @@ def evaluation_identity(runs: list[PolicyLike], objects: list[str], settings: Ev
     objects, the settings, the protocol, the env id and version, the dexbench, MuJoCo and asset pipeline
     versions. Each unit also records its object's asset digest, which the result compares.
     """
-    return {"runs": [policy_identity(p) for p in runs], "objects": list(objects), "settings": settings.to_dict(),
-            "protocol": PROTOCOL_VERSION, "env": settings.env_id(objects[0]),
-            "engine": engine_record()}  # fmt: skip
+    return {
+        "runs": [policy_identity(p) for p in runs],
+        "objects": list(objects),
+        "settings": settings.to_dict(),
+        "protocol": PROTOCOL_VERSION,
+        "env": settings.env_id(objects[0]),
+        "engine": engine_record(),
+    }
 
 
 def _object_record(name: str, settings: EvalSettings, units: list[dict[str, Any]]) -> dict[str, Any]:
     digests = sorted({str(u.get("asset_sha256")) for u in units})
     if len(digests) > 1:
-        raise RuntimeError(f"the units of {name!r} were evaluated on different prepared assets ({digests}); the "
-                           "asset cache changed during the evaluation: delete the progress file and re-run")
-    return {"object": name, "env_id": settings.env_id(name), "episode_seeds": episode_seeds(name, settings.episodes),
-            "asset_sha256": units[0].get("asset_sha256"),
-            "runs": [{k: v for k, v in u.items() if k != "asset_sha256"} for u in units]}  # fmt: skip
+        raise RuntimeError(
+            f"the units of {name!r} were evaluated on different prepared assets ({digests}); the "
+            "asset cache changed during the evaluation: delete the progress file and re-run"
+        )
+    return {
+        "object": name,
+        "env_id": settings.env_id(name),
+        "episode_seeds": episode_seeds(name, settings.episodes),
+        "asset_sha256": units[0].get("asset_sha256"),
+        "runs": [{k: v for k, v in u.items() if k != "asset_sha256"} for u in units],
+    }
 
 
 #: The keys of a unit record, as :func:`evaluate_unit` writes it.
-UNIT_KEYS = frozenset(["run", "episodes", "successes", "successes_any_step", "drops", "final_rotation_error",
-                       "asset_sha256"])  # fmt: skip
+UNIT_KEYS = frozenset(
+    ["run", "episodes", "successes", "successes_any_step", "drops", "final_rotation_error", "asset_sha256"]
+)
 
 
 def unit_problem(name: str, unit: Any, n_runs: int, objects: list[str], settings: EvalSettings) -> str | None:
@@ -486,8 +530,11 @@ def unit_problem(name: str, unit: Any, n_runs: int, objects: list[str], settings
     if unit["episodes"] != settings.episodes or max(counts[2:]) > settings.episodes:
         return f"counts of {unit['episodes']} episodes, expected at most {settings.episodes}"
     errors = unit["final_rotation_error"]
-    if not isinstance(errors, list) or len(errors) != settings.episodes or not all(
-            isinstance(e, float) and 0.0 <= e <= math.pi + 1e-9 for e in errors):  # fmt: skip
+    if (
+        not isinstance(errors, list)
+        or len(errors) != settings.episodes
+        or not all(isinstance(e, float) and 0.0 <= e <= math.pi + 1e-9 for e in errors)
+    ):
         return f"final_rotation_error must be {settings.episodes} angles in [0, pi]"
     config = get_task(settings.task).config_class.from_value(settings.env_kwargs.get("config"))
     successes = int(np.sum(get_task(settings.task).success(np.array(errors), config)))
@@ -512,8 +559,11 @@ def _check_request(runs: list[PolicyLike], objects: list[str], jobs: int, step_t
         raise ValueError(f"jobs must be an integer >= 1, got {jobs!r}")
     if jobs > 1 and any(not isinstance(p, str) for p in runs):
         raise ValueError("in-memory policy objects run with jobs=1; pass a 'module:factory' spec for jobs > 1")
-    if step_timeout is not None and (isinstance(step_timeout, bool) or not isinstance(step_timeout, (int, float))
-                                     or not 0 < step_timeout <= MAX_STEP_TIMEOUT):  # fmt: skip
+    if step_timeout is not None and (
+        isinstance(step_timeout, bool)
+        or not isinstance(step_timeout, (int, float))
+        or not 0 < step_timeout <= MAX_STEP_TIMEOUT
+    ):
         raise ValueError(f"step_timeout must be None or seconds in (0, {MAX_STEP_TIMEOUT:g}], got {step_timeout!r}")
 
 
@@ -547,8 +597,15 @@ def _reporter(progress: Callable[[int, int], None] | bool, total: int, done: int
     return report
 
 
-def _run_units(runs: list[PolicyLike], first: str, todo: list[tuple[int, str]], settings: EvalSettings, jobs: int,
-               isolate: bool, step_timeout: float | None) -> Iterator[tuple[tuple[int, str], dict[str, Any]]]:
+def _run_units(
+    runs: list[PolicyLike],
+    first: str,
+    todo: list[tuple[int, str]],
+    settings: EvalSettings,
+    jobs: int,
+    isolate: bool,
+    step_timeout: float | None,
+) -> Iterator[tuple[tuple[int, str], dict[str, Any]]]:
     """Yield ``((run, object), unit)`` as units finish, after a preflight on ``first`` (one action per run).
 
     In this process, or on ``jobs`` worker processes (:func:`~dexbench.eval.workers.run_in_workers`).

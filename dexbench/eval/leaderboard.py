@@ -41,8 +41,10 @@ def entries_folder(root: str | Path, create: bool = False) -> Path:
     """``<root>/entries`` of an existing leaderboard folder; a clear error if ``root`` is not one."""
     root = Path(root)
     if not root.is_dir():
-        raise LeaderboardError(f"no leaderboard folder at {root.resolve()}: run from a dexbench checkout "
-                               "or pass --root PATH/TO/leaderboard")  # fmt: skip
+        raise LeaderboardError(
+            f"no leaderboard folder at {root.resolve()}: run from a dexbench checkout "
+            "or pass --root PATH/TO/leaderboard"
+        )
     entries = root / "entries"
     if create:
         entries.mkdir(exist_ok=True)
@@ -121,8 +123,9 @@ def entry_name(doc: dict[str, Any]) -> str:
     family, track = table_key(doc)
     past = TRACKS[track].superseded_by(doc["evaluation"]["env_kwargs"])
     label = track if past is None else f"{track}-v{past}"  # a past track version's settings: e.g. lite-v1
-    prefix = "".join(f"{part}-" for part, default in ((family, DEFAULT_TASK), (label, DEFAULT_TRACK))
-                     if part != default)  # fmt: skip
+    prefix = "".join(
+        f"{part}-" for part, default in ((family, DEFAULT_TASK), (label, DEFAULT_TRACK)) if part != default
+    )
     split = doc["task"]["split"]
     if split == "custom":
         split = f"custom-{doc['task']['objects_sha256'][:8]}"
@@ -146,8 +149,13 @@ def _entries(entries_dir: Path) -> list[tuple[Path, dict[str, Any]]]:
 
 def unit_outcome(unit: dict[str, Any]) -> tuple[Any, ...]:
     """A unit's raw outcome, its episodes' final errors as a multiset (a permutation is the same results)."""
-    return (unit["episodes"], unit["successes"], unit["successes_any_step"], unit["drops"],
-            tuple(sorted(unit["final_rotation_error"])))  # fmt: skip
+    return (
+        unit["episodes"],
+        unit["successes"],
+        unit["successes_any_step"],
+        unit["drops"],
+        tuple(sorted(unit["final_rotation_error"])),
+    )
 
 
 def results_identity(doc: dict[str, Any]) -> Any:
@@ -211,8 +219,10 @@ def repeated_run(doc: dict[str, Any]) -> str | None:
     for run in range(len(doc["runs"])):
         outcome = _run_outcome(doc, run)
         if outcome in seen:
-            return (f"run {run} repeats run {seen[outcome]}'s results on every object (a copy, or a deterministic "
-                    "policy evaluated twice: submit it once)")  # fmt: skip
+            return (
+                f"run {run} repeats run {seen[outcome]}'s results on every object (a copy, or a deterministic "
+                "policy evaluated twice: submit it once)"
+            )
         seen[outcome] = run
     return None
 
@@ -250,8 +260,9 @@ def submit(path: str | Path, entries_dir: Path | None = None) -> Path:
         with path_lock(entries_dir, timeout=30.0):  # submits to one folder one at a time: the second sees the first
             return _submit(path, entries_dir)
     except filelock.Timeout:
-        raise LeaderboardError(f"{entries_dir}: another dexbench leaderboard submit held it for 30 s; try again"
-                               ) from None  # fmt: skip
+        raise LeaderboardError(
+            f"{entries_dir}: another dexbench leaderboard submit held it for 30 s; try again"
+        ) from None
 
 
 def _submit(path: str | Path, entries_dir: Path) -> Path:
@@ -259,17 +270,18 @@ def _submit(path: str | Path, entries_dir: Path) -> Path:
     target = entries_dir / entry_name(doc)
     if target.exists() or target.is_symlink():
         family, track = table_key(doc)
-        raise LeaderboardError(f"{target} exists: method {doc['method']['name']!r} already has an entry on split "
-                               f"{doc['task']['split']!r} of task {family!r}, {track} track (remove it first to "
-                               "replace it)")  # fmt: skip
+        raise LeaderboardError(
+            f"{target} exists: method {doc['method']['name']!r} already has an entry on split "
+            f"{doc['task']['split']!r} of task {family!r}, {track} track (remove it first to "
+            "replace it)"
+        )
     repeated = repeated_run(doc)
     if repeated is not None:
         raise LeaderboardError(f"{path}: {repeated}")
     found = duplicate_of(doc, _entries(entries_dir) if entries_dir.is_dir() else [])
     if found is not None:
         other_path, why = found
-        raise LeaderboardError(f"{path} duplicates the existing entry {other_path}: {why}; a copy is not a new "
-                               "entry")  # fmt: skip
+        raise LeaderboardError(f"{path} duplicates the existing entry {other_path}: {why}; a copy is not a new entry")
     write_json_atomic(target, doc)  # load_result validated it
     return target
 
@@ -301,7 +313,10 @@ def engine_notes(docs: list[tuple[Path, dict[str, Any]]]) -> dict[Path, str]:
     majority: dict[tuple[str, str], str] = {}
     counts: Counter[tuple[str, str, str]] = Counter(
         (doc["evaluation"]["env_kwargs"]["collision"], e["object"], e["asset_sha256"])
-        for _, doc in docs for e in doc["results"] if e.get("asset_sha256"))  # fmt: skip
+        for _, doc in docs
+        for e in doc["results"]
+        if e.get("asset_sha256")
+    )
     for (collision, name, digest), _ in counts.most_common()[::-1]:
         majority[(collision, name)] = digest  # the most common digest is written last
     notes = {}
@@ -318,8 +333,9 @@ def engine_notes(docs: list[tuple[Path, dict[str, Any]]]) -> dict[Path, str]:
             parts.append(f"asset pipeline {assets['pipeline_version']} (this dexbench: {PIPELINE_VERSION})")
         else:
             collision = doc["evaluation"]["env_kwargs"]["collision"]
-            differ = sum(1 for e in doc["results"] if e.get("asset_sha256") not in (None, majority.get(
-                (collision, e["object"]))))  # fmt: skip
+            differ = sum(
+                1 for e in doc["results"] if e.get("asset_sha256") not in (None, majority.get((collision, e["object"])))
+            )
             if differ:
                 parts.append(f"assets of {differ} object(s) differ from the other entries'")
         notes[path] = "; ".join(parts)
@@ -350,18 +366,28 @@ def score_dict(docs: list[tuple[str, dict[str, Any]]], metric: str = "successes"
     for source, doc in docs:
         same_objects = sorted(r["object"] for r in doc["results"]) == sorted(objects)
         if doc["task"]["family"] != first["task"]["family"] or not same_objects:
-            raise LeaderboardError(f"{source} covers other objects or another task than {first_source}; a score "
-                                   "dict compares methods on the same ones")  # fmt: skip
+            raise LeaderboardError(
+                f"{source} covers other objects or another task than {first_source}; a score "
+                "dict compares methods on the same ones"
+            )
         if result_track(doc) != result_track(first):
-            raise LeaderboardError(f"{source} is on the {result_track(doc)} track, {first_source} on the "
-                                   f"{result_track(first)} track; a score dict compares one track's")  # fmt: skip
+            raise LeaderboardError(
+                f"{source} is on the {result_track(doc)} track, {first_source} on the "
+                f"{result_track(first)} track; a score dict compares one track's"
+            )
         label = doc["method"]["name"]
         if label in scores:
             raise LeaderboardError(f"{source} and {sources[label]} are both method {label!r}; give each method once")
         by_object = {r["object"]: r for r in doc["results"]}
         scores[label], sources[label] = score_matrix([by_object[o] for o in objects], metric).tolist(), source
-    return {"format": SCORES_FORMAT, "task": first["task"]["family"], "track": result_track(first),
-            "metric": metric, "objects": objects, "scores": scores}  # fmt: skip
+    return {
+        "format": SCORES_FORMAT,
+        "task": first["task"]["family"],
+        "track": result_track(first),
+        "metric": metric,
+        "objects": objects,
+        "scores": scores,
+    }
 
 
 def repository_of(entries_dir: Path) -> Path:
@@ -380,6 +406,15 @@ def verified(doc: dict[str, Any], repository: Path) -> bool:
 
 
 __all__ = [
-    "DEFAULT_ROOT", "LeaderboardError", "ResultValidationError", "entries_folder", "entry_name", "is_ranked",
-    "repository_of", "score_dict", "submit", "table_key", "verified",
-]  # fmt: skip
+    "DEFAULT_ROOT",
+    "LeaderboardError",
+    "ResultValidationError",
+    "entries_folder",
+    "entry_name",
+    "is_ranked",
+    "repository_of",
+    "score_dict",
+    "submit",
+    "table_key",
+    "verified",
+]

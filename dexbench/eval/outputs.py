@@ -60,8 +60,9 @@ def _package_of(out: Path) -> Path | None:
     return None
 
 
-def check_out_path(out: str | os.PathLike[str], flag: str = "--out", *, inputs: Iterable[Path] = (),
-                   allow: Iterable[Path] = ()) -> None:  # fmt: skip
+def check_out_path(
+    out: str | os.PathLike[str], flag: str = "--out", *, inputs: Iterable[Path] = (), allow: Iterable[Path] = ()
+) -> None:
     """Refuse an output path whose replacement would destroy something (see the module doc); ``-`` is fine.
 
     ``inputs``: files the command reads (the output may not be one of them); ``allow``: leaderboard files this
@@ -71,8 +72,9 @@ def check_out_path(out: str | os.PathLike[str], flag: str = "--out", *, inputs: 
         return
     out = Path(out)
     if os.path.islink(out):
-        raise ValueError(f"{flag} {out} is a symbolic link; give the path of a regular file (writing would "
-                         "replace the link)")  # fmt: skip
+        raise ValueError(
+            f"{flag} {out} is a symbolic link; give the path of a regular file (writing would replace the link)"
+        )
     try:
         st = os.stat(out)
     except FileNotFoundError:
@@ -82,8 +84,10 @@ def check_out_path(out: str | os.PathLike[str], flag: str = "--out", *, inputs: 
     if st is not None and stat.S_ISDIR(st.st_mode):
         raise ValueError(f"{flag} {out} is a directory; give a file path")
     if st is not None and not stat.S_ISREG(st.st_mode):
-        raise ValueError(f"{flag} {out} is not a regular file (a device, FIFO or socket); give a regular file's "
-                         f"path, or {STDOUT} for standard output")  # fmt: skip
+        raise ValueError(
+            f"{flag} {out} is not a regular file (a device, FIFO or socket); give a regular file's "
+            f"path, or {STDOUT} for standard output"
+        )
     if not out.parent.is_dir():
         raise ValueError(f"{flag} {out}: folder {out.parent} does not exist (or is not a folder)")
     if not os.access(out.parent, os.W_OK | os.X_OK):
@@ -95,18 +99,27 @@ def check_out_path(out: str | os.PathLike[str], flag: str = "--out", *, inputs: 
             raise ValueError(f"{flag} {out} is an input of this command ({path}); give another output path")
     package = _package_of(out)
     if package is not None:
-        raise ValueError(f"{flag} {out} is inside the installed {package.name} package ({package}); write "
-                         "somewhere else")  # fmt: skip
+        raise ValueError(
+            f"{flag} {out} is inside the installed {package.name} package ({package}); write somewhere else"
+        )
     if any(out.parent.resolve() / out.name == Path(a).parent.resolve() / Path(a).name for a in allow):
         return
     board = leaderboard_data_of(out)
     if board is not None:
-        raise ValueError(f"{flag} {out} is part of the leaderboard's own data in {board}; write somewhere else "
-                         "(entries are added with `dexbench leaderboard submit`)")  # fmt: skip
+        raise ValueError(
+            f"{flag} {out} is part of the leaderboard's own data in {board}; write somewhere else "
+            "(entries are added with `dexbench leaderboard submit`)"
+        )
 
 
-def write_output(out: str | os.PathLike[str], text: str, flag: str = "--out", *, inputs: Iterable[Path] = (),
-                 allow: Iterable[Path] = ()) -> None:  # fmt: skip
+def write_output(
+    out: str | os.PathLike[str],
+    text: str,
+    flag: str = "--out",
+    *,
+    inputs: Iterable[Path] = (),
+    allow: Iterable[Path] = (),
+) -> None:
     """Write ``text`` to ``out`` (atomically) or to standard output for ``-``, re-checking the path first."""
     if is_stdout(out):
         sys.stdout.write(text)

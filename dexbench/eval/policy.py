@@ -161,8 +161,9 @@ def _load_sb3(path: Path, algorithm: str | None) -> Any:
         # Acting needs no replay buffer: a plain one avoids HER's need for an env at load time.
         buffer = DictReplayBuffer if cls.policy_aliases.get("MultiInputPolicy") else ReplayBuffer
         try:
-            return cls.load(str(path), device="cpu",
-                            custom_objects={"replay_buffer_class": buffer, "replay_buffer_kwargs": {}})  # fmt: skip
+            return cls.load(
+                str(path), device="cpu", custom_objects={"replay_buffer_class": buffer, "replay_buffer_kwargs": {}}
+            )
         except Exception as err:  # noqa: BLE001 - try the next algorithm, report all below
             errors.append(f"{cls.__name__}: {str(err).splitlines()[0] if str(err) else type(err).__name__}")
     raise PolicyError(f"could not load SB3 model {path}: " + "; ".join(errors))
@@ -202,9 +203,11 @@ class trust_policy_code:  # noqa: N801 - used as a context manager, like a funct
 
 def _refuse_untrusted(spec: str, what: str) -> None:
     if not code_is_trusted():
-        raise ValueError(f"policy {spec}: {what}, which runs code from the file; evaluate a weights-only checkpoint "
-                         "(dexbench train writes one in its run folder's policy/), or pass --trust-policy-code if "
-                         "you trust the file")  # fmt: skip
+        raise ValueError(
+            f"policy {spec}: {what}, which runs code from the file; evaluate a weights-only checkpoint "
+            "(dexbench train writes one in its run folder's policy/), or pass --trust-policy-code if "
+            "you trust the file"
+        )
 
 
 def _regular_file(path: Path, spec: str) -> None:
@@ -293,13 +296,16 @@ def policy_loader(name: str) -> Callable[..., Policy]:
     found = list(entry_points(group=LOADER_GROUP, name=name))
     if not found:
         known = sorted(ep.name for ep in entry_points(group=LOADER_GROUP))
-        raise PolicyError(f"policy card loader {name!r} is not installed (installed {LOADER_GROUP}: {known}); "
-                          'install the package that trained the policy, e.g. pip install "dexbench[train]"')
+        raise PolicyError(
+            f"policy card loader {name!r} is not installed (installed {LOADER_GROUP}: {known}); "
+            'install the package that trained the policy, e.g. pip install "dexbench[train]"'
+        )
     try:
         return found[0].load()
     except ImportError as err:
-        raise PolicyError(f"policy card loader {name!r} cannot be imported ({err}); "
-                          f"pip install \"dexbench[train]\"") from err  # fmt: skip
+        raise PolicyError(
+            f'policy card loader {name!r} cannot be imported ({err}); pip install "dexbench[train]"'
+        ) from err
 
 
 def check_policy(policy: Any, spec: str) -> Policy:

@@ -37,8 +37,7 @@ def fingerprint(identity: Any) -> str:
 class Progress:
     """Finished units of one evaluation, keyed ``"<run>/<object>"``; ``path=None`` keeps them in memory only."""
 
-    def __init__(self, path: Path | None, key: str,
-                 checker: Callable[[str, Any], str | None] | None = None) -> None:  # fmt: skip
+    def __init__(self, path: Path | None, key: str, checker: Callable[[str, Any], str | None] | None = None) -> None:
         """``checker(name, unit)``: why a saved unit is unusable (``None``: usable); unusable ones run again."""
         self.path, self.key, self.checker = path, key, checker
         self.units: dict[str, dict[str, Any]] = self._load()
@@ -66,8 +65,11 @@ class Progress:
             if problem is None:
                 kept[name] = unit
             else:
-                print(f"dexbench: {self.path}: unit {name[:100]!r} is not one the harness writes ({problem}); "
-                      "running it again", file=sys.stderr)  # fmt: skip
+                print(
+                    f"dexbench: {self.path}: unit {name[:100]!r} is not one the harness writes ({problem}); "
+                    "running it again",
+                    file=sys.stderr,
+                )
         return kept
 
     def add(self, name: str, unit: dict[str, Any]) -> None:

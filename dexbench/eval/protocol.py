@@ -126,15 +126,53 @@ class Track:
 
 #: Leaderboard tracks by name (full v2: its engine moved from mujoco 4.0.1 to 4.1.0, where its references were re-run
 #: on env v2; Lite v2: goals 0.4-0.8 rad either way from yaw 0, and a 500k env-step budget).
-TRACKS: Mapping[str, Track] = MappingProxyType({
-    "full": Track("full", "full protocol", 2, DEFAULT_EPISODES, DEFAULT_MAX_STEPS, DEFAULT_ENV_KWARGS, None,
-                  ("train", "test", "all"), "train", None, None, "4.1.0"),
-    "hull": Track("hull", "original geometry (convex hull)", 1, DEFAULT_EPISODES, DEFAULT_MAX_STEPS,
-                  HULL_ENV_KWARGS, None, ("train", "test", "all"), "train", None, None, "4.1.0"),
-    "lite": Track("lite", "Lite", 2, DEFAULT_EPISODES, DEFAULT_MAX_STEPS, LITE2_ENV_KWARGS, ("rotate",),
-                  ("test", "lite"), "lite", LITE_TRAIN_OBJECTS, LITE_MAX_TRAINING_ENV_STEPS, "4.1.0",
-                  past=(TrackVersion(1, LITE_ENV_KWARGS, 100_000),)),
-})  # fmt: skip
+TRACKS: Mapping[str, Track] = MappingProxyType(
+    {
+        "full": Track(
+            "full",
+            "full protocol",
+            2,
+            DEFAULT_EPISODES,
+            DEFAULT_MAX_STEPS,
+            DEFAULT_ENV_KWARGS,
+            None,
+            ("train", "test", "all"),
+            "train",
+            None,
+            None,
+            "4.1.0",
+        ),
+        "hull": Track(
+            "hull",
+            "original geometry (convex hull)",
+            1,
+            DEFAULT_EPISODES,
+            DEFAULT_MAX_STEPS,
+            HULL_ENV_KWARGS,
+            None,
+            ("train", "test", "all"),
+            "train",
+            None,
+            None,
+            "4.1.0",
+        ),
+        "lite": Track(
+            "lite",
+            "Lite",
+            2,
+            DEFAULT_EPISODES,
+            DEFAULT_MAX_STEPS,
+            LITE2_ENV_KWARGS,
+            ("rotate",),
+            ("test", "lite"),
+            "lite",
+            LITE_TRAIN_OBJECTS,
+            LITE_MAX_TRAINING_ENV_STEPS,
+            "4.1.0",
+            past=(TrackVersion(1, LITE_ENV_KWARGS, 100_000),),
+        ),
+    }
+)
 #: The track of a result that names none.
 DEFAULT_TRACK = "full"
 #: The engine the full track's numbers come from (each track names its own, ``TRACKS[name].mujoco``). A result

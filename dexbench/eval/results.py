@@ -66,8 +66,12 @@ def _library_versions() -> dict[str, str]:
     import gymnasium
     import mujoco
 
-    versions = {"mujoco": mujoco.__version__, "gymnasium": gymnasium.__version__, "python": platform.python_version(),
-                "numpy": np.__version__}  # fmt: skip
+    versions = {
+        "mujoco": mujoco.__version__,
+        "gymnasium": gymnasium.__version__,
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+    }
     from importlib.metadata import PackageNotFoundError, version
 
     for dist, key in (("stable-baselines3", "stable_baselines3"), ("torch", "torch")):
@@ -133,18 +137,32 @@ def build_result(
         "benchmark": {"name": "dexbench", "version": __version__},
         "protocol": protocol_record(),
         "track": track,
-        "task": {"family": task.name, "env_ids": [task.env_id(n) for n in names],
-                 "env_version": task.version, "split": split,
-                 "objects_sha256": objects_sha256(names if split == "custom" else SPLITS[split])},  # fmt: skip
-        "method": {"name": method.name, "algorithm": method.algorithm, "observation": settings.observation,
-                   "training_objects": method.training_objects, "hyperparameters": method.hyperparameters},  # fmt: skip
+        "task": {
+            "family": task.name,
+            "env_ids": [task.env_id(n) for n in names],
+            "env_version": task.version,
+            "split": split,
+            "objects_sha256": objects_sha256(names if split == "custom" else SPLITS[split]),
+        },
+        "method": {
+            "name": method.name,
+            "algorithm": method.algorithm,
+            "observation": settings.observation,
+            "training_objects": method.training_objects,
+            "hyperparameters": method.hyperparameters,
+        },
         "runs": [run.to_dict() for run in runs],
         "assets": {"pipeline_version": PIPELINE_VERSION, "collision": settings.collision},
         "code": _git_info(code_dir or CODE_DIR),
         "compute": {"notes": compute_notes} if compute_notes else {},
-        "evaluation": {"episodes_per_object": settings.episodes, "max_steps": settings.max_steps,
-                       "env_kwargs": settings.make_kwargs(), "env_config": env_config(settings),
-                       "point_cloud": settings.point_cloud, "command": command},  # fmt: skip
+        "evaluation": {
+            "episodes_per_object": settings.episodes,
+            "max_steps": settings.max_steps,
+            "env_kwargs": settings.make_kwargs(),
+            "env_config": env_config(settings),
+            "point_cloud": settings.point_cloud,
+            "command": command,
+        },
         "results": results,
         "aggregates": compute_aggregates(results),
         "libraries": _library_versions(),
@@ -168,8 +186,24 @@ def comparable(doc: dict[str, Any]) -> dict[str, Any]:
 
 
 __all__ = [
-    "BOOTSTRAP", "SCHEMA_VERSION", "Issue", "MethodInfo", "ResultValidationError", "RunRecord", "build_result",
-    "comparable", "compute_aggregates", "env_config", "load_result", "object_summary", "objects_sha256",
-    "parse_result", "result_schema", "schema_issues", "semantic_issues", "validate_result", "write_json_atomic",
+    "BOOTSTRAP",
+    "SCHEMA_VERSION",
+    "Issue",
+    "MethodInfo",
+    "ResultValidationError",
+    "RunRecord",
+    "build_result",
+    "comparable",
+    "compute_aggregates",
+    "env_config",
+    "load_result",
+    "object_summary",
+    "objects_sha256",
+    "parse_result",
+    "result_schema",
+    "schema_issues",
+    "semantic_issues",
+    "validate_result",
+    "write_json_atomic",
     "write_text_atomic",
-]  # fmt: skip
+]

@@ -74,13 +74,15 @@ def upgrade_result(doc: Any) -> Any:
     upgraded["task"] = {"family": VERSION_2_FAMILY, **task}
     upgraded.setdefault("assets", None)
     if isinstance(doc.get("runs"), list):
-        upgraded["runs"] = [{**r, "model_sha256": None} if isinstance(r, dict) and "model_sha256" not in r else r
-                            for r in doc["runs"]]  # fmt: skip
+        upgraded["runs"] = [
+            {**r, "model_sha256": None} if isinstance(r, dict) and "model_sha256" not in r else r for r in doc["runs"]
+        ]
     if isinstance(doc.get("results"), list):
-        upgraded["results"] = [{**e, "asset_sha256": None} if isinstance(e, dict) and "asset_sha256" not in e
-                               else e for e in doc["results"]]  # fmt: skip
+        upgraded["results"] = [
+            {**e, "asset_sha256": None} if isinstance(e, dict) and "asset_sha256" not in e else e
+            for e in doc["results"]
+        ]
     return upgraded
 
 
-__all__ = ["SCHEMA_VERSION", "UPGRADABLE_VERSIONS", "objects_sha256", "result_schema", "schema_text",
-           "upgrade_result"]  # fmt: skip
+__all__ = ["SCHEMA_VERSION", "UPGRADABLE_VERSIONS", "objects_sha256", "result_schema", "schema_text", "upgrade_result"]

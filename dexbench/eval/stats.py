@@ -132,8 +132,10 @@ def probability_of_improvement(
     """
     x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
     if x.ndim != 2 or y.ndim != 2 or 0 in x.shape or 0 in y.shape or x.shape[1] != y.shape[1]:
-        raise ValueError(f"x and y must be non-empty (n_runs, n_tasks) matrices on the same tasks, got shapes "
-                         f"{x.shape} and {y.shape}")  # fmt: skip
+        raise ValueError(
+            f"x and y must be non-empty (n_runs, n_tasks) matrices on the same tasks, got shapes "
+            f"{x.shape} and {y.shape}"
+        )
     rng = np.random.default_rng(seed)
     cols = np.arange(x.shape[1])
     rows_x = rng.integers(0, x.shape[0], size=(reps, x.shape[0], x.shape[1]))

@@ -110,12 +110,17 @@ def _ranked_row(
 ) -> str:
     test, train = row["splits"].get("test"), row["splits"].get(TRACKS[track].train_split)
     any_doc = test or train or next(iter(row["splits"].values()))
-    cells = [str(rank), escape_cell(row["method"]["name"]),
-             _fmt_ci(test["aggregates"]["final_success"]["iqm"]) if test else "-",
-             f"{test['aggregates']['final_success']['mean']['estimate']:.3f}" if test else "-",
-             f"{train['aggregates']['final_success']['iqm']['estimate']:.3f}" if train else "-", _gap(test, train),
-             f"{test['aggregates']['drop_rate']['mean']['estimate']:.3f}" if test else "-",
-             _env_steps(any_doc), _runs_episodes(any_doc)]  # fmt: skip
+    cells = [
+        str(rank),
+        escape_cell(row["method"]["name"]),
+        _fmt_ci(test["aggregates"]["final_success"]["iqm"]) if test else "-",
+        f"{test['aggregates']['final_success']['mean']['estimate']:.3f}" if test else "-",
+        f"{train['aggregates']['final_success']['iqm']['estimate']:.3f}" if train else "-",
+        _gap(test, train),
+        f"{test['aggregates']['drop_rate']['mean']['estimate']:.3f}" if test else "-",
+        _env_steps(any_doc),
+        _runs_episodes(any_doc),
+    ]
     return "| " + " | ".join(cells) + " |\n"
 
 
@@ -150,9 +155,11 @@ def improvement_table(rows: list[dict[str, Any]]) -> str:
     common = sorted(set.intersection(*({r["object"] for r in doc["results"]} for _, doc in tested)))
     scores = {name: score_matrix(_by_name(doc["results"], common)) for name, doc in tested}  # aligned by name
     names = [escape_cell(name) for name, _ in tested]
-    text = ("\nProbability of improvement on the held-out objects, P(row > column) [95% CI] (rliable: per object, "
-            "the share of run pairs where the row's run scores higher, ties one half, averaged over objects; "
-            "stratified bootstrap of the runs):\n\n")  # fmt: skip
+    text = (
+        "\nProbability of improvement on the held-out objects, P(row > column) [95% CI] (rliable: per object, "
+        "the share of run pairs where the row's run scores higher, ties one half, averaged over objects; "
+        "stratified bootstrap of the runs):\n\n"
+    )
     text += "| P(row > column) | " + " | ".join(names) + " |\n|---|" + "---|" * len(names) + "\n"
     for name, _ in tested:
         cells = []
@@ -160,8 +167,9 @@ def improvement_table(rows: list[dict[str, Any]]) -> str:
             if other == name:
                 cells.append("-")
                 continue
-            ci = probability_of_improvement(scores[name], scores[other], reps=BOOTSTRAP["reps"],
-                                            level=BOOTSTRAP["level"], seed=BOOTSTRAP["seed"])  # fmt: skip
+            ci = probability_of_improvement(
+                scores[name], scores[other], reps=BOOTSTRAP["reps"], level=BOOTSTRAP["level"], seed=BOOTSTRAP["seed"]
+            )
             cells.append(f"{ci.estimate:.2f} [{ci.low:.2f}, {ci.high:.2f}]")
         text += f"| {escape_cell(name)} | " + " | ".join(cells) + " |\n"
     return text
@@ -178,9 +186,14 @@ def _self_reported_row(doc: dict[str, Any], repository: Path) -> str:
     from dexbench.eval.verification import proof_issues
 
     agg = doc["aggregates"]
-    cells = [escape_cell(doc["method"]["name"]), escape_cell(doc["task"]["split"]),
-             _fmt_ci(agg["final_success"]["mean"]), _fmt_ci(agg["final_success"]["iqm"]), _runs_episodes(doc),
-             escape_cell("; ".join(proof_issues(doc, repository)))]  # fmt: skip
+    cells = [
+        escape_cell(doc["method"]["name"]),
+        escape_cell(doc["task"]["split"]),
+        _fmt_ci(agg["final_success"]["mean"]),
+        _fmt_ci(agg["final_success"]["iqm"]),
+        _runs_episodes(doc),
+        escape_cell("; ".join(proof_issues(doc, repository))),
+    ]
     return "| " + " | ".join(cells) + " |\n"
 
 
@@ -194,9 +207,16 @@ UNRANKED_HEADER = (
 
 def _unranked_row(number: int, path: Path, doc: dict[str, Any], notes: dict[Path, str] | None = None) -> str:
     agg = doc["aggregates"]
-    cells = [str(number), escape_cell(doc["method"]["name"]), escape_cell(doc["task"]["split"]),
-             _fmt_ci(agg["final_success"]["mean"]), f"{agg['final_success']['iqm']['estimate']:.3f}",
-             f"{agg['drop_rate']['mean']['estimate']:.3f}", _env_steps(doc), _runs_episodes(doc)]  # fmt: skip
+    cells = [
+        str(number),
+        escape_cell(doc["method"]["name"]),
+        escape_cell(doc["task"]["split"]),
+        _fmt_ci(agg["final_success"]["mean"]),
+        f"{agg['final_success']['iqm']['estimate']:.3f}",
+        f"{agg['drop_rate']['mean']['estimate']:.3f}",
+        _env_steps(doc),
+        _runs_episodes(doc),
+    ]
     return "| " + " | ".join(cells) + " |\n"
 
 
@@ -242,29 +262,44 @@ def reading(track: str, rows: list[dict[str, Any]], others: int) -> str:
     """
     spec = TRACKS[track]
     if not rows:
-        return (f"Nothing is ranked on this track yet: the {others} result(s) below do not use its settings or "
-                "cannot be re-scored from committed files. They are listed for the record, not to be compared "
-                "with ranked numbers.\n\n")  # fmt: skip
-    shows = (f"The numbers are the share of episodes ending within the success threshold of the goal, "
-             f"{spec.episodes} episodes per object and run")
+        return (
+            f"Nothing is ranked on this track yet: the {others} result(s) below do not use its settings or "
+            "cannot be re-scored from committed files. They are listed for the record, not to be compared "
+            "with ranked numbers.\n\n"
+        )
+    shows = (
+        f"The numbers are the share of episodes ending within the success threshold of the goal, "
+        f"{spec.episodes} episodes per object and run"
+    )
     names = ", ".join(escape_cell(row["method"]["name"]) for row in rows)
     if not any(_trained(d) for row in rows for d in row["splits"].values()):
-        return (f"Only untrained policies ({names}) have entries on this track: they are the floor a trained "
-                f"method must beat, not a ranking of methods. {shows}.\n\n")  # fmt: skip
+        return (
+            f"Only untrained policies ({names}) have entries on this track: they are the floor a trained "
+            f"method must beat, not a ranking of methods. {shows}.\n\n"
+        )
     tested = [row for row in rows if "test" in row["splits"]]
     lead = tested[0] if tested else rows[0]
     iqm = (lead["splits"].get("test") or next(iter(lead["splits"].values())))["aggregates"]["final_success"]["iqm"]
-    overlap = sum(row["splits"]["test"]["aggregates"]["final_success"]["iqm"]["ci"][1] >= iqm["ci"][0]
-                  for row in tested[1:])  # fmt: skip
+    overlap = sum(
+        row["splits"]["test"]["aggregates"]["final_success"]["iqm"]["ci"][1] >= iqm["ci"][0] for row in tested[1:]
+    )
     single = any(len(d["runs"]) == 1 for row in rows for d in row["splits"].values())
-    first = (f"Ranked: {len(rows)} methods with this track's settings, re-scored by CI, by held-out IQM of final "
-             f"success; {escape_cell(lead['method']['name'])} leads at {_fmt_ci(iqm)}"
-             + (f", its interval overlapping {overlap} other(s), so that order is not established" if overlap
-                else "") + ".")  # fmt: skip
-    second = (f" {shows}, on the held-out objects; they show how these methods generalise at the training budgets "
-              "shown, not how they would at the paper's budget"
-              + ("; a method with one training run has an interval of no width, which measures no uncertainty"
-                 if single else "") + ".")  # fmt: skip
+    first = (
+        f"Ranked: {len(rows)} methods with this track's settings, re-scored by CI, by held-out IQM of final "
+        f"success; {escape_cell(lead['method']['name'])} leads at {_fmt_ci(iqm)}"
+        + (f", its interval overlapping {overlap} other(s), so that order is not established" if overlap else "")
+        + "."
+    )
+    second = (
+        f" {shows}, on the held-out objects; they show how these methods generalise at the training budgets "
+        "shown, not how they would at the paper's budget"
+        + (
+            "; a method with one training run has an interval of no width, which measures no uncertainty"
+            if single
+            else ""
+        )
+        + "."
+    )
     return first + second + "\n\n"
 
 
@@ -290,7 +325,8 @@ def _section_body(
     if unranked:
         text += UNRANKED_HEADER + "".join(_unranked_row(i, p, d, notes) for i, (p, d) in enumerate(unranked, 1))
         text += "\nSettings and files of the unranked results:\n\n" + "".join(
-            _unranked_settings(i, p, d, notes) for i, (p, d) in enumerate(unranked, 1))  # fmt: skip
+            _unranked_settings(i, p, d, notes) for i, (p, d) in enumerate(unranked, 1)
+        )
     return text
 
 
@@ -310,8 +346,10 @@ def build_sections(
     for path, doc in docs:
         groups[table_key(doc)].append((path, doc))  # validated: a known family and track
     repository = repository_of(entries_dir)
-    return [(key, table_title(*key), _section_body(*key, found, repository, (notes or {}).get(key, "")))
-            for key, found in groups.items()]  # fmt: skip
+    return [
+        (key, table_title(*key), _section_body(*key, found, repository, (notes or {}).get(key, "")))
+        for key, found in groups.items()
+    ]
 
 
 def build_table(entries_dir: Path | None = None) -> str:
@@ -320,5 +358,4 @@ def build_table(entries_dir: Path | None = None) -> str:
     return TABLE_NOTE + "".join(f"## {heading}\n\n{body}\n" for _, heading, body in sections)
 
 
-__all__ = ["TABLE_NOTE", "build_sections", "build_table", "escape_cell", "improvement_table", "reading",
-           "table_title"]  # fmt: skip
+__all__ = ["TABLE_NOTE", "build_sections", "build_table", "escape_cell", "improvement_table", "reading", "table_title"]

@@ -107,16 +107,28 @@ def version_issues(doc: Any) -> list[Issue]:
     if version in UPGRADABLE_VERSIONS:
         task = doc.get("task")
         if version == 2 and isinstance(task, dict) and "family" in task:
-            return [Issue("$.task.family", rule, f"schema version {version} files have no task family (they are "
-                          f"rotation results); a result naming its family is schema version 3 or later")]
+            return [
+                Issue(
+                    "$.task.family",
+                    rule,
+                    f"schema version {version} files have no task family (they are "
+                    f"rotation results); a result naming its family is schema version 3 or later",
+                )
+            ]
         if version == 3 and isinstance(task, dict) and "family" not in task:
             return [Issue("$.task.family", rule, "schema version 3 files name their task family")]
         return []
     if version == 1:
-        return [Issue("$.schema_version", rule, "schema version 1 results (evaluation seeds of one policy) are no "
-                      "longer accepted: later versions count independent training runs; re-run "
-                      f"`dexbench eval --policy RUN1 --policy RUN2 ...` to write a version {SCHEMA_VERSION} file")]
-    return [Issue("$.schema_version", rule, f"unsupported schema version {version!r:.40}")]  # fmt: skip
+        return [
+            Issue(
+                "$.schema_version",
+                rule,
+                "schema version 1 results (evaluation seeds of one policy) are no "
+                "longer accepted: later versions count independent training runs; re-run "
+                f"`dexbench eval --policy RUN1 --policy RUN2 ...` to write a version {SCHEMA_VERSION} file",
+            )
+        ]
+    return [Issue("$.schema_version", rule, f"unsupported schema version {version!r:.40}")]
 
 
 def result_task(doc: dict[str, Any]) -> TaskSpec | None:
@@ -136,20 +148,36 @@ def rule_versions(doc: dict[str, Any]) -> list[Issue]:
     family, version, track = doc["task"]["family"], doc["task"]["env_version"], result_track(doc)
     task = result_task(doc)
     if task is None:
-        issues.append(Issue("$.task.family", "known task family", f"unknown task family {family!r} (known: "
-                            f"{list(TASKS)})"))  # fmt: skip
+        issues.append(
+            Issue("$.task.family", "known task family", f"unknown task family {family!r} (known: {list(TASKS)})")
+        )
     elif version not in KNOWN_ENV_VERSIONS[family]:
-        issues.append(Issue("$.task.env_version", "known env version of the task",
-                            f"{task.id_prefix} v{version} does not exist (known: {list(KNOWN_ENV_VERSIONS[family])})"))
+        issues.append(
+            Issue(
+                "$.task.env_version",
+                "known env version of the task",
+                f"{task.id_prefix} v{version} does not exist (known: {list(KNOWN_ENV_VERSIONS[family])})",
+            )
+        )
     if track not in TRACKS:
         issues.append(Issue("$.track", "known track", f"unknown track {track!r} (known: {list(TRACKS)})"))
     elif task is not None and not track_offers(track, family):
-        issues.append(Issue("$.track", "a track of the task", f"the {track} track has no table for task "
-                            f"{family!r} (it ranks {list(TRACKS[track].tasks)})"))  # fmt: skip
+        issues.append(
+            Issue(
+                "$.track",
+                "a track of the task",
+                f"the {track} track has no table for task {family!r} (it ranks {list(TRACKS[track].tasks)})",
+            )
+        )
     protocol = doc["protocol"]
     if protocol["version"] not in PROTOCOLS or protocol != protocol_record(protocol["version"]):
-        issues.append(Issue("$.protocol", "the protocol's fixed statistics",
-                            f"must be exactly {protocol_record()} (protocol {protocol['version']})"))  # fmt: skip
+        issues.append(
+            Issue(
+                "$.protocol",
+                "the protocol's fixed statistics",
+                f"must be exactly {protocol_record()} (protocol {protocol['version']})",
+            )
+        )
     return issues
 
 
@@ -168,8 +196,13 @@ def rule_objects(doc: dict[str, Any]) -> list[Issue]:
             issues.append(Issue(f"$.results[{i}].object", "known object", f"unknown object {name!r}"))
         expected = f"{task.id_prefix}-{name}-v{version}" if task is not None else None
         if expected is not None and entry["env_id"] != expected:
-            issues.append(Issue(f"$.results[{i}].env_id", "env id of the task, object and version",
-                                f"expected {expected}, got {entry['env_id']}"))  # fmt: skip
+            issues.append(
+                Issue(
+                    f"$.results[{i}].env_id",
+                    "env id of the task, object and version",
+                    f"expected {expected}, got {entry['env_id']}",
+                )
+            )
     if doc["task"]["env_ids"] != [r["env_id"] for r in doc["results"]]:
         issues.append(Issue("$.task.env_ids", "env ids match results", "differs from each result's env_id, in order"))
     return issues
@@ -187,8 +220,14 @@ def rule_split(doc: dict[str, Any]) -> list[Issue]:
     missing = [n for n in expected if n not in names]
     extra = sorted(set(names) - set(expected))
     if missing:
-        issues.append(Issue("$.results", "every object of the split", f"missing {len(missing)} {split} object(s): "
-                            f"{', '.join(missing[:8])}{' ...' if len(missing) > 8 else ''}"))  # fmt: skip
+        issues.append(
+            Issue(
+                "$.results",
+                "every object of the split",
+                f"missing {len(missing)} {split} object(s): "
+                f"{', '.join(missing[:8])}{' ...' if len(missing) > 8 else ''}",
+            )
+        )
     if extra:
         issues.append(Issue("$.results", "only objects of the split", f"not in split {split!r}: {', '.join(extra)}"))
     if task["objects_sha256"] != objects_sha256(expected):
@@ -203,11 +242,21 @@ def rule_units(doc: dict[str, Any]) -> list[Issue]:
     for i, entry in enumerate(doc["results"]):
         base = f"$.results[{i}]"
         if [u["run"] for u in entry["runs"]] != list(range(n_runs)):
-            issues.append(Issue(f"{base}.runs", "one unit per training run, in order",
-                                f"runs {[u['run'] for u in entry['runs']]} != 0..{n_runs - 1}"))  # fmt: skip
+            issues.append(
+                Issue(
+                    f"{base}.runs",
+                    "one unit per training run, in order",
+                    f"runs {[u['run'] for u in entry['runs']]} != 0..{n_runs - 1}",
+                )
+            )
         if entry["episode_seeds"] != episode_seeds(entry["object"], episodes):
-            issues.append(Issue(f"{base}.episode_seeds", "the protocol's episode seeds",
-                                f"are not the fixed seeds of {episodes} episodes on {entry['object']!r}"))  # fmt: skip
+            issues.append(
+                Issue(
+                    f"{base}.episode_seeds",
+                    "the protocol's episode seeds",
+                    f"are not the fixed seeds of {episodes} episodes on {entry['object']!r}",
+                )
+            )
         for j, unit in enumerate(entry["runs"]):
             issues += _unit_issues(unit, f"{base}.runs[{j}]", episodes)
     return issues
@@ -216,36 +265,53 @@ def rule_units(doc: dict[str, Any]) -> list[Issue]:
 def _unit_issues(unit: dict[str, Any], at: str, episodes: int) -> list[Issue]:
     issues = []
     if unit["episodes"] != episodes:
-        issues.append(Issue(f"{at}.episodes", "episodes == evaluation.episodes_per_object",
-                            f"{unit['episodes']} != {episodes}"))  # fmt: skip
+        issues.append(
+            Issue(f"{at}.episodes", "episodes == evaluation.episodes_per_object", f"{unit['episodes']} != {episodes}")
+        )
     for key in ("successes", "successes_any_step", "drops"):
         if unit[key] > unit["episodes"]:
             issues.append(Issue(f"{at}.{key}", f"{key} <= episodes", f"{unit[key]} > {unit['episodes']}"))
     if unit["successes"] > unit["successes_any_step"]:
-        issues.append(Issue(f"{at}.successes", "successes <= successes_any_step",
-                            "a last-step success is also a success at some step"))  # fmt: skip
+        issues.append(
+            Issue(
+                f"{at}.successes",
+                "successes <= successes_any_step",
+                "a last-step success is also a success at some step",
+            )
+        )
     if len(unit["final_rotation_error"]) != unit["episodes"]:
-        issues.append(Issue(f"{at}.final_rotation_error", "one final error per episode",
-                            f"{len(unit['final_rotation_error'])} values for {unit['episodes']} episodes"))  # fmt: skip
+        issues.append(
+            Issue(
+                f"{at}.final_rotation_error",
+                "one final error per episode",
+                f"{len(unit['final_rotation_error'])} values for {unit['episodes']} episodes",
+            )
+        )
     return issues
 
 
 def rule_plain_json(doc: dict[str, Any]) -> list[Issue]:
     """Free-form objects (hyperparameters, env kwargs/config, cloud settings): plain JSON, bounded nesting."""
     issues = []
-    for path, value in (("$.method.hyperparameters", doc["method"]["hyperparameters"]),
-                        ("$.evaluation.env_kwargs", doc["evaluation"]["env_kwargs"]),
-                        ("$.evaluation.env_config", doc["evaluation"]["env_config"]),
-                        ("$.evaluation.point_cloud", doc["evaluation"]["point_cloud"])):  # fmt: skip
+    for path, value in (
+        ("$.method.hyperparameters", doc["method"]["hyperparameters"]),
+        ("$.evaluation.env_kwargs", doc["evaluation"]["env_kwargs"]),
+        ("$.evaluation.env_config", doc["evaluation"]["env_config"]),
+        ("$.evaluation.point_cloud", doc["evaluation"]["point_cloud"]),
+    ):
         try:
             check_json_value(path, value)
         except PolicyCardError as err:
             issues.append(Issue(path, "plain JSON, at most 8 levels deep", str(err).split(": ", 1)[-1]))
     if (doc["evaluation"]["point_cloud"] is None) == (doc["method"]["observation"] == "point_cloud"):
-        issues.append(Issue("$.evaluation.point_cloud", "cloud settings iff point-cloud observation",
-                            "point_cloud must be set exactly when method.observation is 'point_cloud'"))  # fmt: skip
+        issues.append(
+            Issue(
+                "$.evaluation.point_cloud",
+                "cloud settings iff point-cloud observation",
+                "point_cloud must be set exactly when method.observation is 'point_cloud'",
+            )
+        )
     return issues
-
 
 
 #: Characters no text of a result may hold, besides Python's non-printables: none (``str.isprintable`` refuses
@@ -296,16 +362,26 @@ def rule_env(doc: dict[str, Any]) -> list[Issue]:
         return []
     kwargs = {k: v for k, v in ev["env_kwargs"].items() if k != "collision"}
     if len(json.dumps(ev["env_kwargs"])) > MAX_ENV_KWARGS_CHARS:
-        return [Issue("$.evaluation.env_kwargs", "bounded env kwargs", f"longer than {MAX_ENV_KWARGS_CHARS} "
-                      "characters as JSON")]  # fmt: skip
+        return [
+            Issue(
+                "$.evaluation.env_kwargs",
+                "bounded env kwargs",
+                f"longer than {MAX_ENV_KWARGS_CHARS} characters as JSON",
+            )
+        ]
     try:
         check_env_kwargs(kwargs, task.name)
     except ValueError as err:
         return [Issue("$.evaluation.env_kwargs", "env kwargs the harness can use", str(err)[:300])]
     expected = json.loads(json.dumps(task.config_class.from_value(kwargs.get("config")).to_dict()))
     if ev["env_config"] != expected:
-        return [Issue("$.evaluation.env_config", "the env config of env_kwargs",
-                      f"differs from the config env_kwargs give: {expected}")]  # fmt: skip
+        return [
+            Issue(
+                "$.evaluation.env_config",
+                "the env config of env_kwargs",
+                f"differs from the config env_kwargs give: {expected}",
+            )
+        ]
     return []
 
 
@@ -324,9 +400,14 @@ def rule_success_counts(doc: dict[str, Any]) -> list[Issue]:
             errors = np.array(unit["final_rotation_error"], dtype=np.float64)
             under = int(np.sum(task.success(errors, config)))
             if unit["successes"] != under:
-                issues.append(Issue(f"$.results[{i}].runs[{j}].successes", "successes = final errors under the "
-                                    "threshold", f"{unit['successes']} successes, but {under} of the final errors "
-                                    f"are under success_threshold {config.success_threshold}"))  # fmt: skip
+                issues.append(
+                    Issue(
+                        f"$.results[{i}].runs[{j}].successes",
+                        "successes = final errors under the threshold",
+                        f"{unit['successes']} successes, but {under} of the final errors "
+                        f"are under success_threshold {config.success_threshold}",
+                    )
+                )
     return issues[:20]
 
 
@@ -345,8 +426,13 @@ def rule_method(doc: dict[str, Any]) -> list[Issue]:
     for k, run in enumerate(doc["runs"]):
         digest = run["model_sha256"]
         if digest is not None and digest in seen:
-            issues.append(Issue(f"$.runs[{k}].model_sha256", "each model once", f"the same model file as run "
-                                f"{seen[digest]}: one model is one training run"))  # fmt: skip
+            issues.append(
+                Issue(
+                    f"$.runs[{k}].model_sha256",
+                    "each model once",
+                    f"the same model file as run {seen[digest]}: one model is one training run",
+                )
+            )
         seen.setdefault(digest, k) if digest is not None else None
     return issues
 
@@ -373,9 +459,16 @@ def rule_timestamp(doc: dict[str, Any]) -> list[Issue]:
 
 
 RULES: tuple[Callable[[dict[str, Any]], list[Issue]], ...] = (
-    rule_versions, rule_objects, rule_split, rule_units, rule_plain_json, rule_text, rule_env,
-    rule_method, rule_timestamp,
-)  # fmt: skip
+    rule_versions,
+    rule_objects,
+    rule_split,
+    rule_units,
+    rule_plain_json,
+    rule_text,
+    rule_env,
+    rule_method,
+    rule_timestamp,
+)
 #: Rules run once the ones above pass (they read what those check).
 LATE_RULES: tuple[Callable[[dict[str, Any]], list[Issue]], ...] = (rule_success_counts,)
 
@@ -429,8 +522,9 @@ def load_result(path: str | os.PathLike[str]) -> dict[str, Any]:
         fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0))
         with os.fdopen(fd, "rb") as fh:
             if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):
-                raise ResultValidationError(str(path), [Issue("$", "a regular file", "is not a regular file (a FIFO, "
-                                                              "device or socket)")])  # fmt: skip
+                raise ResultValidationError(
+                    str(path), [Issue("$", "a regular file", "is not a regular file (a FIFO, device or socket)")]
+                )
             raw = fh.read(MAX_RESULT_BYTES + 1)
         if len(raw) > MAX_RESULT_BYTES:
             raise ResultValidationError(str(path), [Issue("$", "size", f"larger than {MAX_RESULT_BYTES} bytes")])

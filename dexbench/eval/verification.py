@@ -102,9 +102,15 @@ def _settings(doc: dict[str, Any]) -> Any:
 
     ev = doc["evaluation"]
     kwargs = dict(ev["env_kwargs"])
-    return EvalSettings(task=doc["task"]["family"], episodes=ev["episodes_per_object"], max_steps=ev["max_steps"],
-                        collision=kwargs.pop("collision"), observation=doc["method"]["observation"],
-                        point_cloud=ev.get("point_cloud"), env_kwargs=kwargs)  # fmt: skip
+    return EvalSettings(
+        task=doc["task"]["family"],
+        episodes=ev["episodes_per_object"],
+        max_steps=ev["max_steps"],
+        collision=kwargs.pop("collision"),
+        observation=doc["method"]["observation"],
+        point_cloud=ev.get("point_cloud"),
+        env_kwargs=kwargs,
+    )
 
 
 def _outcome(unit: dict[str, Any]) -> dict[str, Any]:
@@ -136,8 +142,12 @@ def rescore(doc: dict[str, Any], root: str | Path, objects: list[str] | None = N
     if issues:
         raise ValueError("not verifiable: " + "; ".join(issues))
     objects = sample_objects(doc) if objects is None else list(objects)
-    specs = [run["policy"] if run["policy"] in BUILTIN_POLICIES else resolve_policy_spec(str(_folder(root,
-             run["policy"])[0])) for run in doc["runs"]]  # fmt: skip
+    specs = [
+        run["policy"]
+        if run["policy"] in BUILTIN_POLICIES
+        else resolve_policy_spec(str(_folder(root, run["policy"])[0]))
+        for run in doc["runs"]
+    ]
     again = evaluate(specs, objects, _settings(doc), isolate=True, trust_policy_code=False)
     by_object = {r["object"]: r for r in doc["results"]}
     mismatches = []
@@ -153,5 +163,12 @@ def rescore(doc: dict[str, Any], root: str | Path, objects: list[str] | None = N
     return mismatches
 
 
-__all__ = ["BUILTIN_POLICIES", "CHECKPOINTS", "SAMPLE_OBJECTS", "entry_digest", "proof_issues", "rescore",
-           "sample_objects"]  # fmt: skip
+__all__ = [
+    "BUILTIN_POLICIES",
+    "CHECKPOINTS",
+    "SAMPLE_OBJECTS",
+    "entry_digest",
+    "proof_issues",
+    "rescore",
+    "sample_objects",
+]

@@ -130,8 +130,12 @@ class _Worker:
     def __init__(self, ctx: Any, target: Callable[[Any], Any], step_timeout: float | None) -> None:
         self.conn, child = ctx.Pipe()
         self.clock = ctx.Array("d", 2, lock=False)  # [start of the running policy call (monotonic), its limit]
-        self.proc = ctx.Process(target=_worker_main, args=(child, self.clock, target, os.getpid(), step_timeout),
-                                daemon=True, name="dexbench-eval-worker")  # fmt: skip
+        self.proc = ctx.Process(
+            target=_worker_main,
+            args=(child, self.clock, target, os.getpid(), step_timeout),
+            daemon=True,
+            name="dexbench-eval-worker",
+        )
         self.proc.start()
         child.close()
         self.task: tuple[Any, Any, int] | None = None
@@ -157,8 +161,13 @@ class _Worker:
         self.conn.close()
 
 
-def run_in_workers(target: Callable[[Any], Any], tasks: list[tuple[Any, Any]], jobs: int,
-                   step_timeout: float | None, label: Callable[[Any], str]) -> Iterator[tuple[Any, Any]]:  # fmt: skip
+def run_in_workers(
+    target: Callable[[Any], Any],
+    tasks: list[tuple[Any, Any]],
+    jobs: int,
+    step_timeout: float | None,
+    label: Callable[[Any], str],
+) -> Iterator[tuple[Any, Any]]:
     """Yield ``(key, target(task))`` as units finish on up to ``jobs`` worker processes (see the module doc).
 
     ``label(key)`` names a unit in messages. An exception raised in a worker is raised here (the workers
@@ -187,8 +196,15 @@ def run_in_workers(target: Callable[[Any], Any], tasks: list[tuple[Any, Any]], j
             worker.stop(kill=True)
 
 
-def _collect(worker: _Worker, workers: list[_Worker], pending: deque, ctx: Any, target: Callable[[Any], Any],
-             step_timeout: float | None, label: Callable[[Any], str]) -> Iterator[tuple[Any, Any]]:  # fmt: skip
+def _collect(
+    worker: _Worker,
+    workers: list[_Worker],
+    pending: deque,
+    ctx: Any,
+    target: Callable[[Any], Any],
+    step_timeout: float | None,
+    label: Callable[[Any], str],
+) -> Iterator[tuple[Any, Any]]:
     """What one busy worker has to say: a result, an error, its loss, or a policy past its time limit."""
     key, task, tries = worker.task
     message = None
@@ -210,20 +226,25 @@ def _collect(worker: _Worker, workers: list[_Worker], pending: deque, ctx: Any, 
         worker.stop(kill=True)
         workers.remove(worker)
         if tries + 1 >= UNIT_TRIES:
-            raise UnitLostError(f"unit {label(key)}: its worker process {how}, twice; the policy's code ends or "
-                                "crashes its process (os._exit, a fatal signal, out of memory)")  # fmt: skip
+            raise UnitLostError(
+                f"unit {label(key)}: its worker process {how}, twice; the policy's code ends or "
+                "crashes its process (os._exit, a fatal signal, out of memory)"
+            )
         pending.appendleft((key, task, tries + 1))  # once more, on a fresh worker
         return
     limit = worker.overdue()
     if limit is not None:
         worker.stop(kill=True)
         workers.remove(worker)
-        raise PolicyError(f"unit {label(key)}: a policy call took longer than {limit:g} s (the per-step time "
-                          "limit, dexbench eval --step-timeout); the policy hangs or is far too slow")  # fmt: skip
+        raise PolicyError(
+            f"unit {label(key)}: a policy call took longer than {limit:g} s (the per-step time "
+            "limit, dexbench eval --step-timeout); the policy hangs or is far too slow"
+        )
 
 
-def _worker_main(conn: Any, clock: Any, target: Callable[[Any], Any], main_pid: int,
-                 step_timeout: float | None) -> None:  # fmt: skip
+def _worker_main(
+    conn: Any, clock: Any, target: Callable[[Any], Any], main_pid: int, step_timeout: float | None
+) -> None:
     """A worker's loop: one thread, SIGINT left to the parent, gone as soon as the parent is gone."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C and stops the workers
     os.environ.setdefault("OMP_NUM_THREADS", "1")  # read by torch at import, if a policy imports it
@@ -267,5 +288,14 @@ def exit_with(pid: int) -> None:
     os._exit(1)
 
 
-__all__ = ["DEFAULT_STEP_TIMEOUT", "MAX_STEP_TIMEOUT", "STEP_WATCH", "StepTimeout", "StepWatch", "UnitLostError",
-           "describe_exit", "exit_with", "run_in_workers"]  # fmt: skip
+__all__ = [
+    "DEFAULT_STEP_TIMEOUT",
+    "MAX_STEP_TIMEOUT",
+    "STEP_WATCH",
+    "StepTimeout",
+    "StepWatch",
+    "UnitLostError",
+    "describe_exit",
+    "exit_with",
+    "run_in_workers",
+]

@@ -93,8 +93,9 @@ def _check_range(owner: str, name: str, value: Any) -> tuple[float, float]:
     if not low <= high:
         raise ValueError(f"{owner}.{name} must be (low, high) with low <= high, got {(low, high)}")
     if max(abs(low), abs(high)) > MAX_RANGE_RAD:
-        raise ValueError(f"{owner}.{name} must lie within [-{MAX_RANGE_RAD:g}, {MAX_RANGE_RAD:g}] rad, got "
-                         f"{(low, high)}")  # fmt: skip
+        raise ValueError(
+            f"{owner}.{name} must lie within [-{MAX_RANGE_RAD:g}, {MAX_RANGE_RAD:g}] rad, got {(low, high)}"
+        )
     return (low, high)
 
 
@@ -136,8 +137,10 @@ class TaskConfig:
     }
     #: Valid integer ranges: (low, high).
     INT_RANGES: ClassVar[dict[str, tuple[int, int]]] = {
-        "n_substeps": (1, 1000), "settle_steps": (0, 1000), "max_reset_attempts": (1, 1000),
-    }  # fmt: skip
+        "n_substeps": (1, 1000),
+        "settle_steps": (0, 1000),
+        "max_reset_attempts": (1, 1000),
+    }
     #: Fields that are (low, high) ranges in rad (each task names its own).
     RANGE_FIELDS: ClassVar[tuple[str, ...]] = ()
 
@@ -158,9 +161,7 @@ class TaskConfig:
         if isinstance(value, cls):
             return value
         if not isinstance(value, Mapping):
-            raise TypeError(
-                f"config must be a {cls.__name__}, a dict of overrides or None, got {type(value).__name__}"
-            )
+            raise TypeError(f"config must be a {cls.__name__}, a dict of overrides or None, got {type(value).__name__}")
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(value) - names, key=str)
         if unknown:
@@ -276,8 +277,10 @@ class TaskSpec:
                 raise ValueError(f"TaskSpec.{name} must be an integer (>= 1 for steps), got {value!r}")
         dynamics = dict(self.dynamics) or {self.version: CURRENT}
         if max(dynamics) != self.version or dynamics[self.version] != CURRENT:
-            raise ValueError(f"TaskSpec.dynamics must map the current version v{self.version} to the current "
-                             "dynamics and no later version")  # fmt: skip
+            raise ValueError(
+                f"TaskSpec.dynamics must map the current version v{self.version} to the current "
+                "dynamics and no later version"
+            )
         object.__setattr__(self, "dynamics", MappingProxyType(dict(sorted(dynamics.items()))))
 
     def dynamics_of(self, version: int | None = None) -> Dynamics:

@@ -127,8 +127,10 @@ EASY: dict[str, Any] = {"init_yaw_range": [0.0, 0.0], "goal_yaw_range": [0.3, 0.
 #: way (``goal_mode="relative_either_way"``). A random policy reaches the goal at some step of 7% of the held-out
 #: episodes (``EASY``: 28%); ``benchmarks/studies/lite_v2_pilot.py`` compares the candidates.
 EITHER_WAY: dict[str, Any] = {
-    "init_yaw_range": [0.0, 0.0], "goal_yaw_range": [0.4, 0.8], "goal_mode": "relative_either_way",
-}  # fmt: skip
+    "init_yaw_range": [0.0, 0.0],
+    "goal_yaw_range": [0.4, 0.8],
+    "goal_mode": "relative_either_way",
+}
 
 TASK = TaskSpec(
     name="rotate",

@@ -54,9 +54,14 @@ from dexbench.geometry import build_point_set as _build_geometry_point_set
 from dexbench.rotations import quat_to_mat, quats_to_mats
 
 __all__ = [
-    "POINT_SET_SEED", "POINT_SET_SIZE", "PointCloudObservation", "PointCloudSettings", "PointSet", "build_point_set",
+    "POINT_SET_SEED",
+    "POINT_SET_SIZE",
+    "PointCloudObservation",
+    "PointCloudSettings",
+    "PointSet",
+    "build_point_set",
     "rotate_batch",
-]  # fmt: skip
+]
 
 
 def build_point_set(obj: Any, sampling: Sampling, normalize: bool, size: int | None = None) -> PointSet:

@@ -26,4 +26,3 @@ def gen_cli() -> None:
 
     walk(build_parser(), ["dexbench"], 2)
     _write(OUT / "cli.md", "\n".join(parts))
-

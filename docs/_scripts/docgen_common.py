@@ -88,4 +88,3 @@ def _version_history(doc: str) -> str:
     if not bullets:
         raise RuntimeError("no version history found in dexbench.envs.hand_env's docstring")
     return "\n".join("- " + _rst_to_myst(" ".join(b)) for b in bullets) + "\n"
-

@@ -61,8 +61,11 @@ def _series(path: Path) -> tuple[list[float], list[float], list[float] | None]:
     if "success_rate" in rows[0]:  # the cycle trainer's progress.csv: training episodes (with exploration)
         return [float(r["env_steps"]) for r in rows], [float(r["success_rate"]) for r in rows], None
     if "env_steps" in rows[0]:  # benchmarks/studies/learning_check: evaluated success vs env steps
-        return ([float(r["env_steps"]) for r in rows], [float(r["success"]) for r in rows],
-                [float(r["zero_policy"]) for r in rows])  # fmt: skip
+        return (
+            [float(r["env_steps"]) for r in rows],
+            [float(r["success"]) for r in rows],
+            [float(r["zero_policy"]) for r in rows],
+        )
     rows = [r for r in rows if r.get("rollout/success_rate")]  # an SB3 progress.csv
     return [float(r["time/total_timesteps"]) for r in rows], [float(r["rollout/success_rate"]) for r in rows], None
 
@@ -124,8 +127,11 @@ def gen_curves() -> None:
         fig, ax = plt.subplots(figsize=(7, 3.4), dpi=110)
         used = _plot_experiment(ax, methods)
         evaluated = experiment == "learning"
-        ax.set(xlabel="env steps", ylabel="evaluated success" if evaluated else "training success (smoothed)",
-               ylim=(-0.02, 1.02))  # fmt: skip
+        ax.set(
+            xlabel="env steps",
+            ylabel="evaluated success" if evaluated else "training success (smoothed)",
+            ylim=(-0.02, 1.02),
+        )
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8, loc="upper left")
         fig.tight_layout()
@@ -134,6 +140,8 @@ def gen_curves() -> None:
         title = EXPERIMENTS.get(experiment, experiment)
         folder = f"{experiment}/" if experiment in ("lite", "lite-v2") else ""
         files = ", ".join(f"`baselines/results/{folder}{name}`" for name in used)
-        parts.append(f"### {title}\n\n```{{figure}} /_generated/curve_{experiment}.png\n:alt: learning curves, "
-                     f"{title}\n\nFrom {files}.\n```\n")  # fmt: skip
+        parts.append(
+            f"### {title}\n\n```{{figure}} /_generated/curve_{experiment}.png\n:alt: learning curves, "
+            f"{title}\n\nFrom {files}.\n```\n"
+        )
     _write(OUT / "curves.md", "\n".join(parts))

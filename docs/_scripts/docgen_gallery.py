@@ -124,9 +124,14 @@ def _render_object(name: str, settings: GallerySettings, rollout: bool, timing: 
         path = OUT / "rollouts" / f"{name}-random.webp"
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_bytes(data)
-        facts["rollout"] = {"policy": "random", "frames": len(frames), "bytes": len(data), "seed": ROLLOUT_SEED,
-                            "final_rotation_error": float(info["rotation_error"]),
-                            "success": bool(info["is_success"])}  # fmt: skip
+        facts["rollout"] = {
+            "policy": "random",
+            "frames": len(frames),
+            "bytes": len(data),
+            "seed": ROLLOUT_SEED,
+            "final_rotation_error": float(info["rotation_error"]),
+            "success": bool(info["is_success"]),
+        }
         timing["rollouts"] += time.perf_counter() - t1
         timing["rollout_frames"] += len(frames)
         timing["rollout_bytes"] += len(data)
@@ -158,8 +163,9 @@ def _trained_rollout(name: str, settings: GallerySettings) -> dict[str, Any] | N
     env = gym.make(dexbench.env_id(name), **LITE_ENV_KWARGS)
     if not _TRAINED_POLICY:
         card = PolicyCard.read(TRAINED_CHECKPOINT / "dexbench_policy.json")
-        _TRAINED_POLICY.append(policy_loader(card.loader)(TRAINED_CHECKPOINT / "model.zip", card,
-                                                          env.observation_space, env.action_space))  # fmt: skip
+        _TRAINED_POLICY.append(
+            policy_loader(card.loader)(TRAINED_CHECKPOINT / "model.zip", card, env.observation_space, env.action_space)
+        )
     policy = _TRAINED_POLICY[0]
     camera = Camera(env.unwrapped.model, env.unwrapped.data, settings.rollout_size)
     frames, info = rollout_frames(env, camera, policy.act, seed=ROLLOUT_SEED)
@@ -167,8 +173,13 @@ def _trained_rollout(name: str, settings: GallerySettings) -> dict[str, Any] | N
     env.close()
     data = webp_bytes(frames, fps=env.metadata.get("render_fps", 25))
     (OUT / "rollouts" / f"{name}-lite.webp").write_bytes(data)
-    return {"policy": str(TRAINED_CHECKPOINT.relative_to(REPO)), "frames": len(frames), "seed": ROLLOUT_SEED,
-            "final_rotation_error": float(info["rotation_error"]), "success": bool(info["is_success"])}  # fmt: skip
+    return {
+        "policy": str(TRAINED_CHECKPOINT.relative_to(REPO)),
+        "frames": len(frames),
+        "seed": ROLLOUT_SEED,
+        "final_rotation_error": float(info["rotation_error"]),
+        "success": bool(info["is_success"]),
+    }
 
 
 def _facts(name: str, env: Any, settings: GallerySettings) -> dict[str, Any]:
@@ -182,12 +193,19 @@ def _facts(name: str, env: Any, settings: GallerySettings) -> dict[str, Any]:
         cached = cached_asset(spec.mesh_request(), PipelineParams(collision="coacd"))
         coacd = cached.metadata if cached is not None else None
     return {
-        "name": name, "split": spec.split, "dataset": spec.dataset, "mass": float(md["mass"]),
-        "extents_mm": [1000 * float(e) for e in md["extents"]], "pieces": coacd["hull_count"] if coacd else None,
-        "visual_vertices": md.get("visual_vertices"), "visual_faces": md.get("visual_faces"),
-        "verified": md.get("verified"), "mesh_scale": list(spec.mesh_scale), "source": md.get("source_relpath"),
+        "name": name,
+        "split": spec.split,
+        "dataset": spec.dataset,
+        "mass": float(md["mass"]),
+        "extents_mm": [1000 * float(e) for e in md["extents"]],
+        "pieces": coacd["hull_count"] if coacd else None,
+        "visual_vertices": md.get("visual_vertices"),
+        "visual_faces": md.get("visual_faces"),
+        "verified": md.get("verified"),
+        "mesh_scale": list(spec.mesh_scale),
+        "source": md.get("source_relpath"),
         "collision": settings.collision,
-    }  # fmt: skip
+    }
 
 
 def _grid(names: tuple[str, ...], settings: GallerySettings) -> str:
@@ -205,9 +223,11 @@ def _split_header(split: str, settings: GallerySettings) -> str:
     import dexbench
 
     total = len(dexbench.SPLITS[split])
-    return (f"All {total} {split} objects, sorted by name; each links to its page (facts, rollout, scores). "
-            f"Rendered after `env.reset(seed=0)` with `collision=\"{settings.collision}\"` at {settings.size} x "
-            f"{settings.size}; the translucent blue copy beside the hand is the goal orientation.\n\n")  # fmt: skip
+    return (
+        f"All {total} {split} objects, sorted by name; each links to its page (facts, rollout, scores). "
+        f'Rendered after `env.reset(seed=0)` with `collision="{settings.collision}"` at {settings.size} x '
+        f"{settings.size}; the translucent blue copy beside the hand is the goal orientation.\n\n"
+    )
 
 
 def _landing(facts: dict[str, Any], settings: GallerySettings) -> str:
@@ -215,7 +235,9 @@ def _landing(facts: dict[str, Any], settings: GallerySettings) -> str:
     roll = facts.get("rollout")
     if not roll:
         return ""
-    return (f"```{{figure}} /_generated/rollouts/{LANDING_OBJECT}-random.webp\n:alt: a random policy on "
-            f"{LANDING_OBJECT}\n:width: {settings.rollout_size}px\n\n"
-            f"`DexRotate-{LANDING_OBJECT}-v2`, one episode (100 steps, 4 s) of a random policy: the hand must turn "
-            f"the object to the translucent goal copy. Per-object pages: {{doc}}`/gallery/index`.\n```\n")  # fmt: skip
+    return (
+        f"```{{figure}} /_generated/rollouts/{LANDING_OBJECT}-random.webp\n:alt: a random policy on "
+        f"{LANDING_OBJECT}\n:width: {settings.rollout_size}px\n\n"
+        f"`DexRotate-{LANDING_OBJECT}-v2`, one episode (100 steps, 4 s) of a random policy: the hand must turn "
+        f"the object to the translucent goal copy. Per-object pages: {{doc}}`/gallery/index`.\n```\n"
+    )

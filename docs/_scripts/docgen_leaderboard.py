@@ -20,18 +20,24 @@ def gen_leaderboard() -> None:
     """The tables (``dexbench leaderboard build``) and success-per-object bar charts per task, track and split."""
     # The tables of `dexbench leaderboard build`, each in a styled container (headings stay outside it).
     sections = build_sections(REPO / "leaderboard" / "entries", notes=untrained_notes())
-    _write(OUT / "leaderboard_table.md", TABLE_NOTE + "".join(
-        f"## {heading}\n\n:::{{container}} leaderboard-table\n{body}:::\n\n" for _, heading, body in sections))
+    _write(
+        OUT / "leaderboard_table.md",
+        TABLE_NOTE
+        + "".join(
+            f"## {heading}\n\n:::{{container}} leaderboard-table\n{body}:::\n\n" for _, heading, body in sections
+        ),
+    )
     entries = leaderboard_entries()
     _write(OUT / "leaderboard_commands.md", _reproduce_commands())
     methods = sorted({e["method"]["name"] for e in entries})
     if not entries:
-        note = ("```{note}\nThere are no entries in `leaderboard/entries/` yet: every table below is empty. "
-                "See *Submitting* below.\n```\n")  # fmt: skip
+        note = (
+            "```{note}\nThere are no entries in `leaderboard/entries/` yet: every table below is empty. "
+            "See *Submitting* below.\n```\n"
+        )
     else:
         groups = sorted({table_key(e) for e in entries})
-        per = ", ".join(f"{sum(table_key(e) == g for e in entries)} on the {g[0]} task ({g[1]} track)"
-                        for g in groups)  # fmt: skip
+        per = ", ".join(f"{sum(table_key(e) == g for e in entries)} on the {g[0]} task ({g[1]} track)" for g in groups)
         note = f"{len(entries)} entr{'y' if len(entries) == 1 else 'ies'} from {len(methods)} method(s): {per}.\n"
     _write(OUT / "leaderboard_note.md", note)
     _write(OUT / "success_figure.md", _success_figure(entries))
@@ -44,14 +50,18 @@ def untrained_notes() -> dict[tuple[str, str], str]:
         from baselines.sweep_spec import load_spec
     except ImportError:  # the train extra is not installed: no figures to state
         return {}
-    hours = {name: estimate(load_spec(REPO / "baselines" / "sweeps" / f"{name}.toml"))["core_hours"]
-             for name in ("paper_multitask", "paper_oracles")}  # fmt: skip
-    note = ("No trained method has an entry on this track yet. A reference here is trained at the paper's budget: "
-            "`dexbench train sweep baselines/sweeps/paper_multitask.toml --dry-run` estimates "
-            f"{hours['paper_multitask']:,.0f} CPU core-hours for vanilla and geometry-aware multi-task x 3 seeds "
-            f"(200M env steps each), and `paper_oracles.toml` {hours['paper_oracles']:,.0f} for the 85 oracles, at "
-            "this machine's measured rates; a GPU runs the paper's networks much faster "
-            "(`benchmarks/bench_gpu_paper_scale.sh`). The cheap trained references are on the Lite track.")  # fmt: skip
+    hours = {
+        name: estimate(load_spec(REPO / "baselines" / "sweeps" / f"{name}.toml"))["core_hours"]
+        for name in ("paper_multitask", "paper_oracles")
+    }
+    note = (
+        "No trained method has an entry on this track yet. A reference here is trained at the paper's budget: "
+        "`dexbench train sweep baselines/sweeps/paper_multitask.toml --dry-run` estimates "
+        f"{hours['paper_multitask']:,.0f} CPU core-hours for vanilla and geometry-aware multi-task x 3 seeds "
+        f"(200M env steps each), and `paper_oracles.toml` {hours['paper_oracles']:,.0f} for the 85 oracles, at "
+        "this machine's measured rates; a GPU runs the paper's networks much faster "
+        "(`benchmarks/bench_gpu_paper_scale.sh`). The cheap trained references are on the Lite track."
+    )
     return {("rotate", "full"): note, ("rotate", "hull"): note}
 
 
@@ -75,8 +85,10 @@ def _reproduce_commands() -> str:
         command = reproduce_command(path.name, doc)
         parts.append(f"**`{escape_cell(path.name)}`**\n")
         if command is None:
-            parts.append("Its env settings are not flags and its policies have no cards: it is not re-run by a "
-                         "command (see its `evaluation.env_kwargs`).\n")  # fmt: skip
+            parts.append(
+                "Its env settings are not flags and its policies have no cards: it is not re-run by a "
+                "command (see its `evaluation.env_kwargs`).\n"
+            )
         else:
             parts.append(f"```bash\n{command}\n```\n")
         parts.append(f"Recorded with the entry (not run here):\n\n{literal_block(doc['evaluation']['command'])}")
@@ -122,8 +134,14 @@ def _success_chart(docs: list[dict], title: str, path) -> None:
         x = np.arange(len(objects))
         for k, doc in enumerate(docs):
             by = {r["object"]: r["summary"]["final_success"] for r in doc["results"]}
-            ax.plot(x + offsets[k], [by.get(o, np.nan) for o in objects], MARKERS[k % len(MARKERS)], ms=4,
-                    alpha=0.85, label=doc["method"]["name"])  # fmt: skip
+            ax.plot(
+                x + offsets[k],
+                [by.get(o, np.nan) for o in objects],
+                MARKERS[k % len(MARKERS)],
+                ms=4,
+                alpha=0.85,
+                label=doc["method"]["name"],
+            )
         ax.set_xticks(x, objects, rotation=90, fontsize=7)
         ax.set_xlim(-0.6, PANEL_OBJECTS - 0.4)
         ax.set_ylim(-0.05, 1.05)
@@ -142,8 +160,10 @@ def _success_chart(docs: list[dict], title: str, path) -> None:
 
 def _success_figure(entries: list[dict]) -> str:
     if not entries:
-        return ("```{note}\nNo committed leaderboard entries: the success-per-object chart is drawn once "
-                "`leaderboard/entries/` holds a result file.\n```\n")  # fmt: skip
+        return (
+            "```{note}\nNo committed leaderboard entries: the success-per-object chart is drawn once "
+            "`leaderboard/entries/` holds a result file.\n```\n"
+        )
     import matplotlib
 
     matplotlib.use("Agg")
@@ -157,8 +177,10 @@ def _success_figure(entries: list[dict]) -> str:
         title = f"{TASKS[family].id_prefix}, {split} split: success at the last step, per object (best first)"
         _success_chart(docs, title, OUT / name)
         count = len(docs[0]["results"])
-        parts.append(f"```{{figure}} /_generated/{name}\n:alt: success per object, {family} task, {split} split\n\n"
-                     f"{table_title(family, track)}: final success per object on the {split} split "
-                     f"({len(docs)} entries, {count} objects sorted by mean success over the entries, at most "
-                     f"{PANEL_OBJECTS} per panel; `summary.final_success` of each result file).\n```\n")  # fmt: skip
+        parts.append(
+            f"```{{figure}} /_generated/{name}\n:alt: success per object, {family} task, {split} split\n\n"
+            f"{table_title(family, track)}: final success per object on the {split} split "
+            f"({len(docs)} entries, {count} objects sorted by mean success over the entries, at most "
+            f"{PANEL_OBJECTS} per panel; `summary.final_success` of each result file).\n```\n"
+        )
     return "\n".join(parts)

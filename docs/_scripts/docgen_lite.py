@@ -104,8 +104,11 @@ def gen_lite_gain() -> None:
     reference = reference or next((d for n, d in entries.items() if n.startswith(VANILLA)), None)
     geometry = [(n, d) for n, d in sorted(entries.items()) if n.startswith(GEOMETRY)]
     if reference is None or not geometry:
-        _write(OUT / "lite_gain.md", "```{note}\nThe per-object gain is drawn once the Lite track's (version 2) "
-               "architecture-control and geometry-aware entries are committed.\n```\n")  # fmt: skip
+        _write(
+            OUT / "lite_gain.md",
+            "```{note}\nThe per-object gain is drawn once the Lite track's (version 2) "
+            "architecture-control and geometry-aware entries are committed.\n```\n",
+        )
         return
     parts = [_gain_figure(reference, name, doc, index) for index, (name, doc) in enumerate(geometry)]
     _write(OUT / "lite_gain.md", "\n".join(parts))
@@ -128,8 +131,10 @@ def _gain_figure(reference: dict[str, Any], name: str, geometry: dict[str, Any],
     shape = {o: convexity(o) for o in gain}
     long = {o: elongation(o) for o in gain}
     fig, axes = plt.subplots(1, 2, figsize=(9, 4.2), dpi=110, sharey=True)
-    for ax, values, label in ((axes[0], shape, "convexity (mesh volume / hull volume)"),
-                              (axes[1], long, "elongation (longest / shortest extent)")):  # fmt: skip
+    for ax, values, label in (
+        (axes[0], shape, "convexity (mesh volume / hull volume)"),
+        (axes[1], long, "elongation (longest / shortest extent)"),
+    ):
         names = [o for o in gain if values[o] is not None]
         ax.scatter([values[o] for o in names], [gain[o] for o in names], s=18)
         for o in names:
@@ -188,8 +193,11 @@ def gen_lite_pilot() -> None:
         if int(steps) > 100_000 or name not in learning:
             learning[name] = f"{last:.2f} at {run['env_steps_trained'] // 1000}k"
     chosen = _chosen_candidate(floor)
-    rows = ["| candidate | settings | random any-step success (<= 0.12) | vanilla's training success (seed 0) | "
-            "headroom: oracle minus vanilla [95% CI] (CI > 0) |", "|---|---|---|---|---|"]  # fmt: skip
+    rows = [
+        "| candidate | settings | random any-step success (<= 0.12) | vanilla's training success (seed 0) | "
+        "headroom: oracle minus vanilla [95% CI] (CI > 0) |",
+        "|---|---|---|---|---|",
+    ]
     for name, row in floor.items():
         config = row["env_kwargs"].get("config", {})
         shown = {k: [round(x, 3) for x in v] if isinstance(v, list) else v for k, v in config.items()}
@@ -203,9 +211,12 @@ def gen_lite_pilot() -> None:
         elif name in headroom:
             room = "not finished"
         label = f"`{name}` (Lite v2)" if name == chosen else f"`{name}`"
-        rows.append(f"| {label} | {settings} | {row['any_step_success']:.3f}, {ok} | {learning.get(name, '-')} "
-                    f"| {room} |")  # fmt: skip
-    note = ("The floor: `python -m benchmarks.studies.lite_v2_floor` (4 protocol episodes on each of the 29 held-out "
-            "objects). The headroom: `python -m benchmarks.studies.lite_v2_headroom` (see its doc for the six objects, "
-            "runs and episodes).")  # fmt: skip
+        rows.append(
+            f"| {label} | {settings} | {row['any_step_success']:.3f}, {ok} | {learning.get(name, '-')} | {room} |"
+        )
+    note = (
+        "The floor: `python -m benchmarks.studies.lite_v2_floor` (4 protocol episodes on each of the 29 held-out "
+        "objects). The headroom: `python -m benchmarks.studies.lite_v2_headroom` (see its doc for the six objects, "
+        "runs and episodes)."
+    )
     _write(OUT / "lite_pilot.md", "\n".join(rows) + "\n\n" + note + "\n")

@@ -38,12 +38,17 @@ def _scores_by_object() -> dict[str, list[list[str]]]:
             s = result["summary"]
             runs = result.get("runs", [])
             episodes = sum(r.get("episodes", 0) for r in runs)
-            rows.setdefault(result["object"], []).append([
-                f"`{method}`", f"{entry['task'].get('family', 'rotate')}, {track}",
-                f"{len(runs)} x {episodes // max(1, len(runs))}",
-                f"{s['final_success']:.2f}", f"{s['any_step_success']:.2f}", f"{s['drop_rate']:.2f}",
-                f"`{path.name}`",
-            ])  # fmt: skip
+            rows.setdefault(result["object"], []).append(
+                [
+                    f"`{method}`",
+                    f"{entry['task'].get('family', 'rotate')}, {track}",
+                    f"{len(runs)} x {episodes // max(1, len(runs))}",
+                    f"{s['final_success']:.2f}",
+                    f"{s['any_step_success']:.2f}",
+                    f"{s['drop_rate']:.2f}",
+                    f"`{path.name}`",
+                ]
+            )
     return rows
 
 
@@ -52,10 +57,12 @@ def _trained(fact: dict[str, Any], settings: Any) -> str:
     roll = fact.get("trained_rollout")
     if not roll:
         return "This build rendered no trained policy's rollout of this object.\n\n"
-    return (f":::{{figure}} /_generated/rollouts/{fact['name']}-lite.webp\n:alt: {fact['name']}, trained policy\n"
-            f":width: {settings.rollout_size}px\n\nThe Lite track's (version 1) vanilla multi-task reference "
-            f"(`{roll['policy']}`, seed {roll['seed']}) on its settings, a 0.3-0.5 rad turn: final rotation error "
-            f"{roll['final_rotation_error']:.2f} rad ({'success' if roll['success'] else 'no success'}).\n:::\n\n")
+    return (
+        f":::{{figure}} /_generated/rollouts/{fact['name']}-lite.webp\n:alt: {fact['name']}, trained policy\n"
+        f":width: {settings.rollout_size}px\n\nThe Lite track's (version 1) vanilla multi-task reference "
+        f"(`{roll['policy']}`, seed {roll['seed']}) on its settings, a 0.3-0.5 rad turn: final rotation error "
+        f"{roll['final_rotation_error']:.2f} rad ({'success' if roll['success'] else 'no success'}).\n:::\n\n"
+    )
 
 
 def _page(fact: dict[str, Any], scores: list[list[str]], settings: Any) -> str:
@@ -66,34 +73,49 @@ def _page(fact: dict[str, Any], scores: list[list[str]], settings: Any) -> str:
     pieces = str(fact["pieces"]) if fact["pieces"] is not None else "not prepared on the machine that built these docs"
     verified = {True: "yes", False: "**no** (an allowed stand-in file)", None: "n/a"}[fact["verified"]]
     rows = [
-        ["split", f"{split} ({{doc}}`gallery </gallery/index>`)"], ["dataset", fact["dataset"]],
-        ["ids", f"`DexRotate-{name}-v2`, `DexReorient-{name}-v2`"], ["mass", f"{1000 * fact['mass']:.1f} g"],
+        ["split", f"{split} ({{doc}}`gallery </gallery/index>`)"],
+        ["dataset", fact["dataset"]],
+        ["ids", f"`DexRotate-{name}-v2`, `DexReorient-{name}-v2`"],
+        ["mass", f"{1000 * fact['mass']:.1f} g"],
         ["extents (mesh frame)", f"{ext} mm"],
         ["collision pieces", f"1 convex hull (`convex_hull`); {pieces} (`coacd`)"],
         ["visual mesh", f"{fact['visual_vertices']} vertices, {fact['visual_faces']} faces"],
-        ["mesh scale", " x ".join(f"{s:g}" for s in fact["mesh_scale"])], ["source file", f"`{fact['source']}`"],
+        ["mesh scale", " x ".join(f"{s:g}" for s in fact["mesh_scale"])],
+        ["source file", f"`{fact['source']}`"],
         ["source verified", verified],
-    ]  # fmt: skip
+    ]
     still = f"/_generated/gallery/{settings.mode}/{name}.png"
     roll = fact.get("rollout")
     if roll:
         media = f"/_generated/rollouts/{name}-random.webp"
-        caption = (f"A random policy, one episode ({roll['frames']} frames, seed {roll['seed']}, "
-                   f"`collision=\"{fact['collision']}\"`): final rotation error {roll['final_rotation_error']:.2f} rad "
-                   f"({'success' if roll['success'] else 'no success'}).")  # fmt: skip
+        caption = (
+            f"A random policy, one episode ({roll['frames']} frames, seed {roll['seed']}, "
+            f'`collision="{fact["collision"]}"`): final rotation error {roll["final_rotation_error"]:.2f} rad '
+            f"({'success' if roll['success'] else 'no success'})."
+        )
     else:
         media = still
-        caption = (f"After `env.reset(seed=0)` (`collision=\"{fact['collision']}\"`); this build rendered no rollout "
-                   "of this object (`DEXBENCH_DOCS_GALLERY=full` renders every object's).")  # fmt: skip
-    header = ["method", "task, track", "runs x episodes", "final success", "any-step success", "drops",
-              "entry (`leaderboard/entries/`)"]
-    score_text = (_table(header, scores) if scores else "No leaderboard entry covers this object yet.\n")  # fmt: skip
+        caption = (
+            f'After `env.reset(seed=0)` (`collision="{fact["collision"]}"`); this build rendered no rollout '
+            "of this object (`DEXBENCH_DOCS_GALLERY=full` renders every object's)."
+        )
+    header = [
+        "method",
+        "task, track",
+        "runs x episodes",
+        "final success",
+        "any-step success",
+        "drops",
+        "entry (`leaderboard/entries/`)",
+    ]
+    score_text = _table(header, scores) if scores else "No leaderboard entry covers this object yet.\n"
     return (
         f"# {name}\n\n"
         f"::::{{container}} object-page\n:::{{figure}} {media}\n:alt: {name} on the hand\n:width: "
         f"{settings.rollout_size}px\n\n{caption}\n:::\n\n"
         + _table(["", ""], rows)
-        + "::::\n\n" + _trained(fact, settings) +
-        f"## Scores on `{name}`\n\nEach committed leaderboard entry's summary on this object (final success: "
+        + "::::\n\n"
+        + _trained(fact, settings)
+        + f"## Scores on `{name}`\n\nEach committed leaderboard entry's summary on this object (final success: "
         "within 0.1 rad at the last step; see {doc}`/evaluation`).\n\n" + score_text
     )

@@ -63,7 +63,10 @@ class Camera:
         self._camera.type = mujoco.mjtCamera.mjCAMERA_FREE
         self._camera.lookat[:] = view.lookat
         self._camera.distance, self._camera.azimuth, self._camera.elevation = (
-            view.distance, view.azimuth, view.elevation)  # fmt: skip
+            view.distance,
+            view.azimuth,
+            view.elevation,
+        )
         self._option = mujoco.MjvOption()
         self._rect = mujoco.MjrRect(0, 0, size, size)
         self._pixels = np.empty((size, size, 3), np.uint8)
@@ -77,8 +80,7 @@ class Camera:
     def frame(self) -> np.ndarray:
         """The current state as an RGB array (size, size, 3), top row first."""
         mj = self._mj
-        mj.mjv_updateScene(self.model, self.data, self._option, None, self._camera, mj.mjtCatBit.mjCAT_ALL,
-                           self._scene)  # fmt: skip
+        mj.mjv_updateScene(self.model, self.data, self._option, None, self._camera, mj.mjtCatBit.mjCAT_ALL, self._scene)
         mj.mjr_render(self._rect, self._scene, self._context)
         mj.mjr_readPixels(self._pixels, None, self._rect, self._context)
         return np.flipud(self._pixels).copy()
@@ -102,8 +104,16 @@ def webp_bytes(frames: list[np.ndarray], fps: float, quality: int = 45) -> bytes
 
     images = [Image.fromarray(f) for f in frames]
     buf = io.BytesIO()
-    images[0].save(buf, format="WEBP", save_all=True, append_images=images[1:], duration=round(1000 / fps),
-                   loop=0, quality=quality, method=4)  # fmt: skip
+    images[0].save(
+        buf,
+        format="WEBP",
+        save_all=True,
+        append_images=images[1:],
+        duration=round(1000 / fps),
+        loop=0,
+        quality=quality,
+        method=4,
+    )
     return buf.getvalue()
 
 

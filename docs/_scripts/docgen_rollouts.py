@@ -20,8 +20,9 @@ from docgen_common import DOCS  # noqa: E402
 README_PICTURE = DOCS / "_static" / "rollout.webp"
 
 
-def write_rollout(name: str, out: Path, size: int = 200, collision: str = "convex_hull", quality: int = 40,
-                  seed: int = 0) -> int:  # fmt: skip
+def write_rollout(
+    name: str, out: Path, size: int = 200, collision: str = "convex_hull", quality: int = 40, seed: int = 0
+) -> int:
     """Render one random-policy episode of ``name`` into ``out``; return its size in bytes."""
     import gymnasium as gym
     from docgen_render import Camera, rollout_frames, webp_bytes

@@ -35,16 +35,23 @@ def gen_obs_table(model) -> None:
     from dexbench.scene_cache import state_slices
 
     rows = [
-        [str(block.start + i), block.description, f"`{label}`" if block.name.startswith("hand") else label,
-         block.unit, PAPER_NAMES[block.name]]
+        [
+            str(block.start + i),
+            block.description,
+            f"`{label}`" if block.name.startswith("hand") else label,
+            block.unit,
+            PAPER_NAMES[block.name],
+        ]
         for block in OBS_LAYOUT
         for i, label in enumerate(block.labels)
-    ]  # fmt: skip
+    ]
     hand_q = state_slices(model).hand_qpos
     if len(rows) != OBS_DIM or hand_q.stop - hand_q.start != OBS_LAYOUT.hand_qpos.size:
         raise RuntimeError(f"observation layout ({len(rows)} rows) disagrees with OBS_DIM ({OBS_DIM}) or the model")
-    _write(OUT / "obs_table.md", _table(["index", "quantity", "component", "unit", "paper"], rows,
-                                        "|---:|---|---|---|---|"))  # fmt: skip
+    _write(
+        OUT / "obs_table.md",
+        _table(["index", "quantity", "component", "unit", "paper"], rows, "|---:|---|---|---|---|"),
+    )
 
 
 def gen_action_tables(model) -> None:
@@ -63,11 +70,19 @@ def gen_action_tables(model) -> None:
         target = model.joint(trn).name if int(model.actuator_trntype[i]) == int(mujoco.mjtTrn.mjTRN_JOINT) else "?"
         c, h = (hi[i] + lo[i]) / 2, (hi[i] - lo[i]) / 2
         arows.append([str(i), f"`{name}`", f"`{target}`", f"{lo[i]:.3f}", f"{hi[i]:.3f}", f"{c:.4f}", f"{h:.4f}"])
-    _write(OUT / "action_table.md", _table(
-        ["index", "actuator", "joint", "ctrl low (rad)", "ctrl high (rad)", "centre", "half range"], arows,
-        "|---:|---|---|---:|---:|---:|---:|"))  # fmt: skip
-    coupled = [j for j in hand.JOINTS if not any(model.joint(int(model.actuator_trnid[i, 0])).name == j
-                                                  for i in range(model.nu))]  # fmt: skip
+    _write(
+        OUT / "action_table.md",
+        _table(
+            ["index", "actuator", "joint", "ctrl low (rad)", "ctrl high (rad)", "centre", "half range"],
+            arows,
+            "|---:|---|---|---:|---:|---:|---:|",
+        ),
+    )
+    coupled = [
+        j
+        for j in hand.JOINTS
+        if not any(model.joint(int(model.actuator_trnid[i, 0])).name == j for i in range(model.nu))
+    ]
     _write(
         OUT / "action_facts.md",
         f"The compiled model has {model.nu} actuators (all joint transmissions) and "
@@ -114,7 +129,6 @@ def gen_settings_tables() -> None:
     )
 
 
-
 def gen_ids_table() -> None:
     """The registered ids: per task family, one per object and the multi-object ids."""
     import dexbench
@@ -123,13 +137,23 @@ def gen_ids_table() -> None:
 
     ids = []
     for task in TASKS.values():
-        ids.append([f"`{task.env_id('<object>')}`", f"{len(dexbench.ALL_OBJECTS)} ids, one per object",
-                    f"`{task.name}`", "`DexHandEnv`"])  # fmt: skip
+        ids.append(
+            [
+                f"`{task.env_id('<object>')}`",
+                f"{len(dexbench.ALL_OBJECTS)} ids, one per object",
+                f"`{task.name}`",
+                "`DexHandEnv`",
+            ]
+        )
         ids += [
-            [f"`{task.env_id(label)}`", f"`{split}` split ({len(dexbench.SPLITS[split])} objects)", f"`{task.name}`",
-             "`DexHandMultiEnv`"]
+            [
+                f"`{task.env_id(label)}`",
+                f"`{split}` split ({len(dexbench.SPLITS[split])} objects)",
+                f"`{task.name}`",
+                "`DexHandMultiEnv`",
+            ]
             for label, split in MULTI_ENVS.items()
-        ]  # fmt: skip
+        ]
     _write(
         OUT / "ids_table.md",
         _table(["id", "objects", "task", "class"], ids)

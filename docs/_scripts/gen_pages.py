@@ -15,7 +15,6 @@ Gallery modes (``DEXBENCH_DOCS_GALLERY``):
 The per-object pages go to ``docs/objects/`` (git-ignored), everything else to ``docs/_generated/``.
 """
 
-
 from __future__ import annotations
 
 import sys
@@ -42,8 +41,10 @@ def generate(gallery: str | None = None) -> None:
     gen_lite_pilot()
     gen_curves()
     gen_gallery(settings)
-    print(f"docs/_scripts/gen_pages.py: generated in {time.perf_counter() - t0:.1f} s "
-          f"(gallery {settings.mode})", file=sys.stderr)  # fmt: skip
+    print(
+        f"docs/_scripts/gen_pages.py: generated in {time.perf_counter() - t0:.1f} s (gallery {settings.mode})",
+        file=sys.stderr,
+    )
 
 
 if __name__ == "__main__":

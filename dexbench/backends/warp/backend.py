@@ -41,10 +41,12 @@ PLACE_THREADS = max(1, min(8, os.cpu_count() or 1))
 PLACE_CHUNK = 64
 #: Which buffer an overflow bit of MuJoCo Warp (``OverflowType``) asks to raise.
 OVERFLOW_FIELDS = {
-    int(mjw.OverflowType.BROADPHASE): "nconmax", int(mjw.OverflowType.NARROWPHASE): "nconmax",
-    int(mjw.OverflowType.CCD): "nconmax", int(mjw.OverflowType.NEFC): "njmax",
+    int(mjw.OverflowType.BROADPHASE): "nconmax",
+    int(mjw.OverflowType.NARROWPHASE): "nconmax",
+    int(mjw.OverflowType.CCD): "nconmax",
+    int(mjw.OverflowType.NEFC): "njmax",
     int(mjw.OverflowType.NJMAX_NNZ): "njmax",
-}  # fmt: skip
+}
 HAND_QPOS = OBS_LAYOUT.hand_qpos.slice
 HAND_QVEL = OBS_LAYOUT.hand_qvel.slice
 OBJECT_QPOS = slice(OBS_LAYOUT.object_pos.start, OBS_LAYOUT.object_quat.stop)
@@ -102,8 +104,10 @@ class WarpBackend:
         self._njmax = positive_int("njmax", resolve("njmax", njmax))
         use_graph = resolve("graph", graph)
         self._graph = wp.get_device(self.device).is_cuda and str(use_graph if use_graph is not None else 1) not in (
-            "0", "False", "false",
-        )  # fmt: skip
+            "0",
+            "False",
+            "false",
+        )
         self._planned = list(resolve("objects", objects) or [])
         self.goals = np.tile(np.array([1.0, 0.0, 0.0, 0.0]), (self.num_envs, 1))
         self._start_quat = self.goals.copy()  # each row's accepted attempt's drawn orientation (the goal's start)
@@ -180,8 +184,11 @@ class WarpBackend:
         plus two rows per joint and tendon limit.
         """
         host, world = self.world.model, self.world
-        pairs = np.asarray(self.m.nxn_geom_pair_filtered.numpy() if hasattr(self.m.nxn_geom_pair_filtered, "numpy")
-                           else self.m.nxn_geom_pair_filtered).reshape(-1, 2)  # fmt: skip
+        pairs = np.asarray(
+            self.m.nxn_geom_pair_filtered.numpy()
+            if hasattr(self.m.nxn_geom_pair_filtered, "numpy")
+            else self.m.nxn_geom_pair_filtered
+        ).reshape(-1, 2)
         piece = np.isin(pairs, world.piece_geoms).any(axis=1)
         per_piece = int(piece.sum()) // max(1, world.pieces)
         bound = int((~piece).sum()) + per_piece * min(world.pieces, PIECES_IN_REACH)
@@ -418,8 +425,9 @@ class WarpBackend:
                 self._columns = wp.array(columns)
         with wp.ScopedDevice(self.device):
             out = wp.empty((self.num_envs, OBS_DIM), dtype=float)
-            wp.launch(kernels.gather_columns, dim=out.shape, inputs=[self.d.qpos, self.d.qvel, self._columns],
-                      outputs=[out])  # fmt: skip
+            wp.launch(
+                kernels.gather_columns, dim=out.shape, inputs=[self.d.qpos, self.d.qvel, self._columns], outputs=[out]
+            )
             return wp.to_torch(out)
 
     def step_torch(self, ctrl: Any) -> None:

@@ -24,9 +24,11 @@ from typing import Any
 
 OPTION_NAMES = ("device", "nconmax", "njmax", "objects", "graph")
 VARIABLES = {
-    "device": "DEXBENCH_WARP_DEVICE", "nconmax": "DEXBENCH_WARP_NCONMAX", "njmax": "DEXBENCH_WARP_NJMAX",
+    "device": "DEXBENCH_WARP_DEVICE",
+    "nconmax": "DEXBENCH_WARP_NCONMAX",
+    "njmax": "DEXBENCH_WARP_NJMAX",
     "graph": "DEXBENCH_WARP_GRAPH",
-}  # fmt: skip
+}
 _CONTEXT: ContextVar[dict[str, Any] | None] = ContextVar("dexbench_warp_options", default=None)
 
 
