@@ -51,7 +51,7 @@ def points_int(text: str) -> int:
 
 def seconds(text: str) -> float:
     """Argparse type: a time limit in seconds, > 0 and at most a day."""
-    from dexbench.eval.harness import MAX_STEP_TIMEOUT
+    from dexbench.eval.workers import MAX_STEP_TIMEOUT
 
     try:
         value = float(text)

@@ -472,16 +472,17 @@ def test_batched_episodes_match_the_single_env():
 
 
 def test_vector_backend_matches_lockstep_envs():
-    from dexbench.eval import harness
+    from dexbench.eval import rollout
+    from dexbench.eval.settings import make_eval_env
 
-    if harness.vector_env_class() is None:
+    if rollout.vector_env_class() is None:
         pytest.skip("dexbench.vector.env does not import here")
     seeds = episode_seeds("cube", 3)
     policy = load_policy_factory("random")(None, __import__("gymnasium").spaces.Box(-1, 1, (20,), np.float32), 0)
     again = load_policy_factory("random")(None, __import__("gymnasium").spaces.Box(-1, 1, (20,), np.float32), 0)
     settings = EvalSettings(episodes=3, max_steps=10, collision="convex_hull")
-    envs = harness.LockstepEnvs([harness.make_eval_env("cube", settings) for _ in seeds])
-    assert harness._vector_episodes(policy, "cube", settings, seeds, "r") == harness._batched_episodes(
+    envs = rollout.LockstepEnvs([make_eval_env("cube", settings) for _ in seeds])
+    assert rollout._vector_episodes(policy, "cube", settings, seeds, "r") == rollout._batched_episodes(
         again, envs, seeds, "r"
     )
 

@@ -19,9 +19,10 @@ import dexbench
 from dexbench.cli import main
 from dexbench.eval import EvalSettings, MethodInfo, PolicyError, RunRecord, build_result, evaluate
 from dexbench.eval.card import PolicyCard, PolicyCardError
-from dexbench.eval.harness import checked_action, evaluation_identity
 from dexbench.eval.leaderboard import LeaderboardError, submit
 from dexbench.eval.protocol import episode_seeds
+from dexbench.eval.resume import evaluation_identity
+from dexbench.eval.sandbox import checked_action
 from dexbench.eval.tables import build_sections, build_table, escape_cell
 from dexbench.eval.validation import ResultValidationError, load_result, parse_result, validate_result
 

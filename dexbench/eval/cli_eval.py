@@ -25,12 +25,12 @@ from dexbench.eval.card import (
     check_json_value,
     strict_json_loads,
 )
-from dexbench.eval.harness import EvalSettings
 from dexbench.eval.outputs import check_out_path, is_stdout, write_output
 from dexbench.eval.policy import load_policy_factory, model_sha256, policy_files, resolve_policy_spec
 from dexbench.eval.progress import progress_path
 from dexbench.eval.protocol import DEFAULT_TRACK, TRACKS, episode_seeds, track_for, track_offers, training_issues
 from dexbench.eval.results import MethodInfo, RunRecord, build_result
+from dexbench.eval.settings import EvalSettings
 from dexbench.eval.validation import ResultValidationError, validate_result
 from dexbench.objects import SPLITS
 from dexbench.tasks import DEFAULT_TASK

@@ -2,7 +2,7 @@
 
 The file (``.<out name>.progress.json``) holds a fingerprint of what is evaluated (policies with the digest of
 every file they read, model and code; objects, settings, protocol, env version, and the dexbench, MuJoCo and
-asset pipeline versions: :func:`dexbench.eval.harness.evaluation_identity`) and the finished units. A re-run
+asset pipeline versions: :func:`dexbench.eval.resume.evaluation_identity`) and the finished units. A re-run
 with the same fingerprint skips those units; any other fingerprint starts afresh (the stale progress is
 replaced). A saved unit that is not what the harness writes (a mangled or hand-made one) is dropped, with a
 message, and run again. Units are deterministic, so a resumed evaluation gives the same results as an

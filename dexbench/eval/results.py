@@ -22,9 +22,9 @@ from typing import Any
 import numpy as np
 
 from dexbench.eval.aggregates import compute_aggregates, object_summary
-from dexbench.eval.harness import EvalSettings
 from dexbench.eval.protocol import BOOTSTRAP, DEFAULT_TRACK, protocol_record
 from dexbench.eval.schema import SCHEMA_VERSION, objects_sha256, result_schema
+from dexbench.eval.settings import EvalSettings
 from dexbench.eval.validation import (
     Issue,
     ResultValidationError,

@@ -355,7 +355,7 @@ def rule_text(doc: dict[str, Any]) -> list[Issue]:
 
 def rule_env(doc: dict[str, Any]) -> list[Issue]:
     """Env kwargs an evaluation env takes (bounded), and ``env_config`` the one they give."""
-    from dexbench.eval.harness import check_env_kwargs
+    from dexbench.eval.env_kwargs import check_env_kwargs
 
     ev, task = doc["evaluation"], result_task(doc)
     if task is None:

@@ -98,7 +98,7 @@ def proof_issues(doc: dict[str, Any], root: str | Path) -> list[str]:
 
 
 def _settings(doc: dict[str, Any]) -> Any:
-    from dexbench.eval.harness import EvalSettings
+    from dexbench.eval.settings import EvalSettings
 
     ev = doc["evaluation"]
     kwargs = dict(ev["env_kwargs"])

@@ -54,7 +54,7 @@ def _rst_to_myst(text: str) -> str:
 #: Descriptions for fields their class's docstring lacks (taken from the code that uses them); report upstream.
 UNDOCUMENTED_FIELDS = {
     "EvalSettings.extra_env_kwargs": "extra keyword arguments of every `gymnasium.make` in the harness "
-    "(`dexbench.eval.harness.make_eval_env`; missing from the class docstring)",
+    "(`dexbench.eval.settings.make_eval_env`; missing from the class docstring)",
 }
 
 
