@@ -14,7 +14,7 @@ import pytest
 
 from baselines.configs import BUDGETS, CLEAN_CHANGES
 from baselines.episodes import EpisodeReplay
-from baselines.replay_study import simulate
+from benchmarks.studies.replay_study import simulate
 
 
 class OriginalReplayBuffer:

@@ -10,6 +10,8 @@ from typing import Any
 
 from docgen_common import DOCS, REPO, _table, _write
 
+from dexbench.tasks import TASKS
+
 PAGES = DOCS / "objects"
 
 
@@ -75,7 +77,7 @@ def _page(fact: dict[str, Any], scores: list[list[str]], settings: Any) -> str:
     rows = [
         ["split", f"{split} ({{doc}}`gallery </gallery/index>`)"],
         ["dataset", fact["dataset"]],
-        ["ids", f"`DexRotate-{name}-v2`, `DexReorient-{name}-v2`"],
+        ["ids", ", ".join(f"`{task.env_id(name)}`" for task in TASKS.values())],
         ["mass", f"{1000 * fact['mass']:.1f} g"],
         ["extents (mesh frame)", f"{ext} mm"],
         ["collision pieces", f"1 convex hull (`convex_hull`); {pieces} (`coacd`)"],

@@ -8,7 +8,7 @@ sample draws a filled slot uniformly, so the share of slots) whose episode is fr
 the last three. Two storage rules: ``original`` (each episode in ``T + 1`` slots, the original's
 ``replay_buffer.py:45-52``) and ``once`` (dexbench's default).
 
-Run ``python -m baselines.replay_study`` (``--json`` for a machine-readable table).
+Run ``python -m benchmarks.studies.replay_study`` (``--json`` for a machine-readable table).
 """
 
 from __future__ import annotations
@@ -108,8 +108,8 @@ def paper_figures(cycles: int = 50, seed: int = 0) -> list[BufferFigures]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m baselines.replay_study``: print the table."""
-    p = argparse.ArgumentParser(prog="python -m baselines.replay_study", description=__doc__.splitlines()[0])
+    """``python -m benchmarks.studies.replay_study``: print the table."""
+    p = argparse.ArgumentParser(prog="python -m benchmarks.studies.replay_study", description=__doc__.splitlines()[0])
     p.add_argument("--cycles", type=int, default=50, help="steady-state cycles measured (default 50)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", action="store_true", help="print JSON rows")
