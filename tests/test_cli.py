@@ -162,7 +162,8 @@ def test_unranked_reasons_name_the_setting_and_its_source():
     """A result says why it is unranked: each setting that differs from its track's, and where it came from."""
     import copy
 
-    from dexbench.eval.cli_eval import ranking_line, unranked_reasons
+    from dexbench.eval.cli_eval import ranking_line
+    from dexbench.eval.leaderboard import ranking_issues as unranked_reasons
     from dexbench.eval.validation import load_result
     from dexbench.tasks import TASKS
 

@@ -312,62 +312,14 @@ def _sources(args: argparse.Namespace, card: PolicyCard | None) -> dict[str, str
     return out
 
 
-def _setting(name: str, value: Any) -> str:
-    return f"{name}={value}" if isinstance(value, str | int | float | bool) else f"{name}={json.dumps(value)}"
-
-
-def unranked_reasons(doc: dict[str, Any], sources: dict[str, str] | None = None) -> list[str]:
-    """Why a (validated) result is not ranked in its track's table; empty when it is ranked.
-
-    The verdict is :func:`dexbench.eval.leaderboard.is_ranked`'s; the reasons name what differs from the track's
-    settings (:data:`dexbench.eval.protocol.TRACKS`) and, with ``sources``, where each differing setting came from.
-    """
-    from dexbench.eval.leaderboard import declared_training_issues, is_ranked, ranked_splits, superseded
-    from dexbench.eval.protocol import TRACKS, track_offers
-    from dexbench.eval.validation import result_track
-
-    if is_ranked(doc):
-        return []
-    sources = sources or {}
-    track = result_track(doc)
-    spec, ev, split = TRACKS[track], doc["evaluation"], doc["task"]["split"]
-    reasons = []
-    if split not in ranked_splits(track):
-        kind = "an object list" if split == "custom" else "a split"
-        reasons.append(
-            f"split={split}, {kind} the {track} track does not rank (it ranks the "
-            f"{', '.join(ranked_splits(track))} splits)"
-        )
-    if not track_offers(track, doc["task"]["family"]):
-        reasons.append(f"the {track} track has no table for task {doc['task']['family']!r}")
-    reasons.extend(declared_training_issues(doc))
-    old = superseded(doc)
-    if old:
-        reasons.append(old)
-    for name, key in (("episodes", "episodes_per_object"), ("max_steps", "max_steps")):
-        if ev[key] != getattr(spec, name):
-            where = f" {sources[key]}" if key in sources else ""
-            reasons.append(f"{_setting(name, ev[key])}{where} (the {track} track uses {getattr(spec, name)})")
-    kwargs, wanted = ev["env_kwargs"], dict(spec.env_kwargs)
-    if spec.superseded_by(kwargs) is not None:  # a past definition's settings: the reason above says so
-        wanted = kwargs
-    for key in sorted(set(kwargs) | set(wanted)):
-        if kwargs.get(key) == wanted.get(key) and (key in kwargs) == (key in wanted):
-            continue
-        where = f" {sources[f'env_kwargs.{key}']}" if f"env_kwargs.{key}" in sources else ""
-        have = _setting(key, kwargs[key]) if key in kwargs else f"no {key}"
-        uses = f"uses {_setting(key, wanted[key]).split('=', 1)[1]}" if key in wanted else f"sets no {key}"
-        reasons.append(f"{have}{where} (the {track} track {uses})")
-    return reasons or ["its settings differ from the track's"]
-
-
 def ranking_line(doc: dict[str, Any], sources: dict[str, str] | None = None) -> str:
     """``track full (DexRotate v2, test split): ranked``, ``...: self-reported until ...`` or ``...: unranked: ...``."""
+    from dexbench.eval.leaderboard import ranking_issues
     from dexbench.eval.validation import result_task, result_track
 
     task = doc["task"]
     where = f"track {result_track(doc)} ({result_task(doc).id_prefix} v{task['env_version']}, {task['split']} split)"
-    reasons = unranked_reasons(doc, sources)
+    reasons = ranking_issues(doc, sources)
     line = f"{where}: ranked" if not reasons else f"{where}: unranked: " + "; ".join(reasons)
     if not reasons:
         from dexbench.eval.verification import proof_issues

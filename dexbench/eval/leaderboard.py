@@ -10,6 +10,7 @@ definitions) is unranked. ``submit`` adds a file, refusing invalid ones and dupl
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import stat
@@ -81,19 +82,62 @@ def declared_training_issues(doc: dict[str, Any]) -> list[str]:
     return out
 
 
-def is_ranked(doc: dict[str, Any]) -> bool:
-    """A result its track ranks: a ranked split, current env version, the track's settings, training in its rules.
+def _setting(name: str, value: Any) -> str:
+    return f"{name}={value}" if isinstance(value, str | int | float | bool) else f"{name}={json.dumps(value)}"
 
-    The settings are the track's episodes, steps and env kwargs; the rules its training objects and budget.
+
+def _setting_differences(doc: dict[str, Any], sources: dict[str, str]) -> list[str]:
+    """What differs from the track's episodes, steps and env settings, each with where it came from."""
+    track = result_track(doc)
+    spec, ev = TRACKS[track], doc["evaluation"]
+    out = []
+    for name, key in (("episodes", "episodes_per_object"), ("max_steps", "max_steps")):
+        if ev[key] != getattr(spec, name):
+            where = f" {sources[key]}" if key in sources else ""
+            out.append(f"{_setting(name, ev[key])}{where} (the {track} track uses {getattr(spec, name)})")
+    kwargs, wanted = ev["env_kwargs"], dict(spec.env_kwargs)
+    if spec.superseded_by(kwargs) is not None:  # a past definition's settings: superseded() says so
+        wanted = kwargs
+    for key in sorted(set(kwargs) | set(wanted)):
+        if kwargs.get(key) == wanted.get(key) and (key in kwargs) == (key in wanted):
+            continue
+        where = f" {sources[f'env_kwargs.{key}']}" if f"env_kwargs.{key}" in sources else ""
+        have = _setting(key, kwargs[key]) if key in kwargs else f"no {key}"
+        uses = f"uses {_setting(key, wanted[key]).split('=', 1)[1]}" if key in wanted else f"sets no {key}"
+        out.append(f"{have}{where} (the {track} track {uses})")
+    return out
+
+
+def ranking_issues(doc: dict[str, Any], sources: dict[str, str] | None = None) -> list[str]:
+    """Why a (validated) result is not ranked by its track; empty when it is: the one verdict and its reasons.
+
+    A ranked result is on a split its track ranks, of a task the track offers, on the current definition (env
+    version and track version), with the track's episodes, steps and env settings (:meth:`Track.admits`) and
+    training within its rules. The reasons name what differs and, with ``sources``, where each setting came from.
+    Whether CI can re-score it is :func:`verified`'s question.
     """
-    ev, track = doc["evaluation"], result_track(doc)
-    return (
-        doc["task"]["split"] in ranked_splits(track)
-        and track_offers(track, doc["task"]["family"])
-        and not superseded(doc)
-        and is_default_protocol(ev["episodes_per_object"], ev["max_steps"], ev["env_kwargs"], track)
-        and not declared_training_issues(doc)
-    )
+    track, split, family = result_track(doc), doc["task"]["split"], doc["task"]["family"]
+    ev = doc["evaluation"]
+    issues = []
+    if split not in ranked_splits(track):
+        kind = "an object list" if split == "custom" else "a split"
+        issues.append(f"split={split}, {kind} the {track} track does not rank (it ranks the "
+                      f"{', '.join(ranked_splits(track))} splits)")  # fmt: skip
+    if not track_offers(track, family):
+        issues.append(f"the {track} track has no table for task {family!r}")
+    issues.extend(declared_training_issues(doc))
+    old = superseded(doc)
+    if old:
+        issues.append(old)
+    if not is_default_protocol(ev["episodes_per_object"], ev["max_steps"], ev["env_kwargs"], track):
+        differences = _setting_differences(doc, sources or {})
+        issues.extend(differences if differences or old else ["its settings differ from the track's"])
+    return issues
+
+
+def is_ranked(doc: dict[str, Any]) -> bool:
+    """A result its track ranks: :func:`ranking_issues` finds nothing."""
+    return not ranking_issues(doc)
 
 
 def superseded(doc: dict[str, Any]) -> str | None:
@@ -412,6 +456,7 @@ __all__ = [
     "entries_folder",
     "entry_name",
     "is_ranked",
+    "ranking_issues",
     "repository_of",
     "score_dict",
     "submit",
