@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from baselines.configs import BUDGETS, CLOUD_KINDS, LITE_ENCODER, POINT_FEATURES, encoder_overrides
+from dexbench.backends import BACKENDS
 from dexbench_assets import COLLISION_MODES as COLLISIONS
 
 VARIANT_HELP = {
@@ -76,7 +77,7 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--threads", type=_int_at_least(1, "--threads"), default=1, help="torch threads on a CPU")
     p.add_argument(
         "--backend",
-        choices=("cpu", "warp"),
+        choices=tuple(BACKENDS),
         default="cpu",
         help="simulation backend of the training envs (warp: the warp extra; collection runs on its "
         "device, the networks on --device)",

@@ -122,11 +122,11 @@ class CycleTrainer:
 
     def collect_on_device(self) -> None:
         """Collect on the ``warp`` backend's device (:mod:`baselines.device_collection`); needs a warp env."""
-        from baselines.device_collection import DeviceEpisodes, warp_vector_env
+        from baselines.device_collection import DeviceEpisodes, device_vector_env
 
-        venv = warp_vector_env(self.env)
+        venv = device_vector_env(self.env)
         if venv is None:
-            raise ValueError("collection on the device needs a training env on the warp backend")
+            raise ValueError("collection on the device needs a training env on a backend with device steps (warp)")
         self.device_episodes = DeviceEpisodes(self, venv, self.seed)
 
     # ------------------------------------------------------------------------------------------ acting

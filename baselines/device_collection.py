@@ -27,8 +27,11 @@ from dexbench.layout import OBS_LAYOUT
 from dexbench.vector import observe
 
 
-def warp_vector_env(env: Any) -> Any | None:
-    """The ``DexHandVectorEnv`` under an SB3 ``VecEnv`` of the training env when it runs on ``warp``, else None."""
+def device_vector_env(env: Any) -> Any | None:
+    """The ``DexHandVectorEnv`` under an SB3 ``VecEnv`` of the training env, or None.
+
+    Only when its backend supports device steps (``dexbench.backends.base.DeviceSteps``).
+    """
     inner = env
     while not hasattr(inner, "backend"):
         nxt = getattr(inner, "venv", None) or getattr(inner, "env", None)
@@ -36,7 +39,7 @@ def warp_vector_env(env: Any) -> Any | None:
             return None
         inner = nxt
     inner = inner.unwrapped
-    return inner if getattr(inner.backend, "name", None) == "warp" else None
+    return inner if getattr(inner.backend, "supports_device_steps", False) else None
 
 
 class DeviceEpisodes:
@@ -44,7 +47,7 @@ class DeviceEpisodes:
 
     Args:
         trainer: the :class:`~baselines.cycle.CycleTrainer` (its model, config, horizon and buffer sizes).
-        venv: the ``DexHandVectorEnv`` on the ``warp`` backend (:func:`warp_vector_env`).
+        venv: the ``DexHandVectorEnv`` on a backend with device steps (:func:`device_vector_env`).
         seed: seeds the device generator of the exploration noise.
     """
 
@@ -59,7 +62,7 @@ class DeviceEpisodes:
             )
         self.generator = th.Generator(device=self.device)
         self.generator.manual_seed(int(seed) + 2)
-        hand = venv._sim(venv.sub_env_objects[0])  # every scene has the same hand (the vector env checks it)
+        hand = venv.sub_env_sim(0)  # every scene has the same hand (the vector env checks it)
         self.ctrl_center = th.as_tensor(hand.ctrl_center, dtype=th.float32, device=self.device)
         self.ctrl_half = th.as_tensor(hand.ctrl_half, dtype=th.float32, device=self.device)
         self.started = False

@@ -14,7 +14,6 @@ task (the only one then), and ``--resume`` writes the key.
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -71,7 +70,7 @@ def write_run(run_dir: Path, meta: dict[str, Any]) -> Path:
     return path
 
 
-def read_run(run_dir: Path, note: Callable[[str], None] = print) -> dict[str, Any]:
+def read_run(run_dir: Path) -> dict[str, Any]:
     """``run_dir/run.json`` as a dict in the current format; :class:`RunFolderError` for anything else."""
     path = Path(run_dir) / RUN_FILE
     try:
@@ -84,12 +83,9 @@ def read_run(run_dir: Path, note: Callable[[str], None] = print) -> dict[str, An
         ) from None
     if not isinstance(data, dict):
         raise RunFolderError(f"{path}: must hold a JSON object; train into a new --run-dir")
-    if "format" not in data:
-        data = _unversioned(path, data)
-        note(f"{path} has no format key: read as {RUN_FORMAT} (task rotate)")
-    elif data["format"] != RUN_FORMAT:
+    if data.get("format") != RUN_FORMAT:
         raise RunFolderError(
-            f"{path}: run-folder format {data['format']!r} is not {RUN_FORMAT!r}, the one this "
+            f"{path}: run-folder format {data.get('format')!r} is not {RUN_FORMAT!r}, the one this "
             "version reads; resume it with the dexbench version that wrote it, or train into a new "
             "--run-dir"
         )
@@ -97,16 +93,6 @@ def read_run(run_dir: Path, note: Callable[[str], None] = print) -> dict[str, An
     if missing:
         raise RunFolderError(f"{path}: missing key(s) {missing}; train into a new --run-dir")
     return data
-
-
-def _unversioned(path: Path, data: dict[str, Any]) -> dict[str, Any]:
-    """A run.json written before the format key: the rotate task's, its config as version 1 writes it."""
-    config = dict(data.get("config") or {})
-    if config.pop("geometry_network", "paper") != "paper":  # the one network the baselines keep
-        raise RunFolderError(
-            f"{path}: trained with a geometry network this version no longer builds; train into a new --run-dir"
-        )
-    return {"format": RUN_FORMAT, "task": "rotate", **data, "config": config}
 
 
 def check_resumable(run_dir: Path, stored: dict[str, Any], asked: dict[str, Any]) -> None:

@@ -19,6 +19,7 @@ from typing import Any
 
 import dexbench
 from baselines.configs import BUDGETS, VARIANTS, TrainConfig
+from dexbench.backends import backend_class
 from dexbench.checks import is_int
 from dexbench_assets.fsio import atomic_write_json, atomic_write_text
 
@@ -406,7 +407,7 @@ def _stored_run(run_dir: Path, resume: bool, meta: dict[str, Any], log: Callable
         return None
     if not resume:
         raise ValueError(f"{run_dir} already holds a run: pass --resume to continue it, or choose another --run-dir")
-    stored = read_run(run_dir, log)
+    stored = read_run(run_dir)
     check_resumable(run_dir, stored, meta)
     return stored
 
@@ -520,13 +521,13 @@ def _train_run(
         trainer = CycleTrainer(
             model, env, objects, config, reward, seed=seed, poser=poser, horizon=episode_steps(env_kwargs, task)
         )
-        if backend == "warp":
+        if backend_class(backend).supports_device_steps:  # collect whole passes on the worlds' device
             if config.point_features == "cached":
                 raise ValueError("point_features='cached' collects on the cpu backend (drop --backend warp)")
             trainer.collect_on_device()
         resumed = stored is not None and _resume(run_dir, trainer, log)
         run_dir.mkdir(parents=True, exist_ok=True)
-        write_run(run_dir, stored if resumed else meta)  # a resumed unversioned run.json gets its format key
+        write_run(run_dir, stored if resumed else meta)
         _loop(run_dir, trainer, config, variant, fresh_log=not resumed, progress=progress)
         final = run_dir / "model.zip"
         model.save(final)

@@ -710,14 +710,9 @@ def test_run_folder_is_versioned_and_checked_on_resume(tmp_path, capsys):
     assert "'dexbench-run/9'" in refused() and "new --run-dir" in refused()
     (run / "run.json").write_text("{")
     assert "not valid JSON" in refused()
-    # written before the format key: read as version 1 of the rotate task, and given the key on resume
-    legacy = {k: v for k, v in meta.items() if k not in ("format", "task")}
-    legacy["config"] = {**meta["config"], "geometry_network": "paper"}
-    (run / "run.json").write_text(json.dumps(legacy))
-    capsys.readouterr()
-    assert _train_cli([*base, "--total-env-steps", "400"]) == 0
-    assert "no format key" in capsys.readouterr().out
-    assert json.loads((run / "run.json").read_text()) == meta
+    # without the format key (no released version wrote one): refused, naming the format it reads
+    (run / "run.json").write_text(json.dumps({k: v for k, v in meta.items() if k != "format"}))
+    assert "format None is not 'dexbench-run/1'" in refused()
 
 
 def test_reorient_task_trains_records_its_task_and_evaluates(tmp_path, capsys):

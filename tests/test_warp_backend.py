@@ -249,7 +249,7 @@ def test_training_cycles_collect_on_the_device() -> None:
         env.close()
     cpu, cpu_env = _trainer("cpu", noise=True)
     try:
-        with pytest.raises(ValueError, match="warp backend"):
+        with pytest.raises(ValueError, match="a backend with device steps"):
             cpu.collect_on_device()
     finally:
         cpu_env.close()

@@ -7,7 +7,6 @@ default: MuJoCo 4's ``mujoco.batch`` over thread lanes.
 
 from __future__ import annotations
 
-import inspect
 import os
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -20,7 +19,7 @@ from gymnasium.vector.utils import batch_space
 
 from dexbench import scene
 from dexbench.backends import DEFAULT_BACKEND, backend_class, check_backend
-from dexbench.backends.base import SimBackend
+from dexbench.backends.base import SimBackend, backend_options
 from dexbench.checks import is_int
 from dexbench.envs.hand_env import check_registered, check_render_args
 from dexbench.envs.multi import OBJECT_SAMPLINGS, ObjectSampling
@@ -199,14 +198,12 @@ class DexHandVectorEnv(VectorEnv):
         self.nthread = min(int(nthread), self.num_envs)
         one_object = self._fixed is not None and len(set(self._fixed)) == 1
         cls = backend_class(backend)
-        accepted = set(inspect.signature(cls).parameters) - {"num_envs", "task", "config", "nthread", "one_object"}
-        unknown = sorted(set(options or {}) - accepted, key=str)
+        accepted = backend_options(cls)
+        unknown = sorted(set(options or {}) - set(accepted), key=str)
         if unknown:
-            raise ValueError(f"backend {backend!r} takes no option(s) {unknown}; its options: {sorted(accepted)}")
+            raise ValueError(f"backend {backend!r} takes no option(s) {unknown}; its options: {accepted}")
         made = cls(self.num_envs, self.task, self.config, self.nthread, one_object, **dict(options or {}))
-        plan = getattr(made, "plan", None)
-        if plan is not None:  # a backend that builds one model for every object it may run learns them up front
-            plan([self._sim(name) for name in dict.fromkeys(self._fixed or self.objects)])
+        made.plan([self._sim(name) for name in dict.fromkeys(self._fixed or self.objects)])
         return made
 
     # ------------------------------------------------------------------------------------------ reset
@@ -357,6 +354,10 @@ class DexHandVectorEnv(VectorEnv):
     def sub_env_objects(self) -> tuple[str, ...]:
         """Each sub-env's current object (before its first reset: its fixed object, or the pool's first)."""
         return tuple(self._current)
+
+    def sub_env_sim(self, index: int) -> ObjectSim:
+        """The scene facts (control map, state slices, spawn frame) of sub-env ``index``'s current object."""
+        return self._sim(self._current[index])
 
     @property
     def goals(self) -> np.ndarray:

@@ -42,6 +42,7 @@ class CpuBackend:
 
     name = "cpu"
     bit_exact = True
+    supports_device_steps = False
 
     def __init__(self, num_envs: int, task: TaskSpec, config: TaskConfig, nthread: int, one_object: bool) -> None:
         self.num_envs, self.task, self.config = int(num_envs), task, config
@@ -51,6 +52,9 @@ class CpuBackend:
         self.lanes: Lanes[WorkItem] = Lanes(nthread, self._work, self._units, key=lambda item: item[0])
         self.goals = np.tile(np.array([1.0, 0.0, 0.0, 0.0]), (self.num_envs, 1))
         self._rngs: list[np.random.Generator | None] = [None] * self.num_envs
+
+    def plan(self, sims: list[ObjectSim]) -> None:
+        """Nothing to learn ahead: each sub-env compiles and keeps its own object's model on assignment."""
 
     def assign(self, index: int, sim: ObjectSim) -> None:
         """Sub-env ``index`` runs ``sim``'s object (its batch is created if needed)."""

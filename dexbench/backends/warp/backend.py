@@ -82,6 +82,7 @@ class WarpBackend:
 
     name = "warp"
     bit_exact = False
+    supports_device_steps = True
 
     def __init__(
         self,
