@@ -33,8 +33,8 @@ from dexbench_assets.fsio import atomic_write_bytes, atomic_write_json
 from dexbench_assets.fsops import access_error, named_lock, writable_root
 
 REGISTRY_FILE = "custom_objects.json"
-#: ``custom_objects.json["format"]``. A registry without the key (written before the key existed) is read as
-#: this version; any other value is refused with a one-line error.
+#: ``custom_objects.json["format"]``: a registry without it, or with another value, is refused (ignored with one
+#: line at import).
 REGISTRY_FORMAT = "dexbench-custom-objects/1"
 #: Names a custom object may not take: split names (``dexbench eval --split``) and the custom split itself.
 RESERVED_NAMES = frozenset([*SPLITS, "custom"])
@@ -94,7 +94,7 @@ def _read_registry(path: Path) -> dict[str, Any]:
         ) from None
     except (OSError, UnicodeDecodeError, ValueError) as err:
         raise ValueError(f"{path} is not valid JSON ({err}); delete it and re-add your custom objects") from err
-    if isinstance(data, dict) and data.get("format", REGISTRY_FORMAT) != REGISTRY_FORMAT:
+    if isinstance(data, dict) and data.get("format") != REGISTRY_FORMAT:
         raise ValueError(
             f"{path} has format {data.get('format')!r}; this dexbench reads {REGISTRY_FORMAT!r} (upgrade dexbench,"
             " or delete the file and re-add your custom objects)"

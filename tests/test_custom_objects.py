@@ -91,6 +91,7 @@ def test_good_names_pass() -> None:
 
 
 _GOOD = {"mesh": "MESH_PATH", "geom_euler": [0, 0, 0]}  # MESH_PATH: replaced by a real file in the test
+FORMAT = "dexbench-custom-objects/1"
 
 
 @pytest.mark.parametrize(
@@ -106,10 +107,21 @@ _GOOD = {"mesh": "MESH_PATH", "geom_euler": [0, 0, 0]}  # MESH_PATH: replaced by
         "{not json",
         "\x00\xff binary",
         "",
-        json.dumps({"objects": {"bad\n": _GOOD, "ok_one": _GOOD}}),
-        json.dumps({"objects": {"ok_one": _GOOD, "x": "not a dict", "y": {"mesh": 5}, "mug": _GOOD, "all": _GOOD}}),
-        json.dumps({"objects": {"ok_one": _GOOD, "z": {"mesh": "/a.stl", "geom_euler": [1, "x"]}, "a" * 300: _GOOD}}),
-        json.dumps({"objects": {"ok_one": _GOOD, "gone": {"mesh": "/nonexistent/gone.stl"}}}),
+        json.dumps({"format": FORMAT, "objects": {"bad\n": _GOOD, "ok_one": _GOOD}}),
+        json.dumps(
+            {
+                "format": FORMAT,
+                "objects": {"ok_one": _GOOD, "x": "not a dict", "y": {"mesh": 5}, "mug": _GOOD, "all": _GOOD},
+            }
+        ),
+        json.dumps(
+            {
+                "format": FORMAT,
+                "objects": {"ok_one": _GOOD, "z": {"mesh": "/a.stl", "geom_euler": [1, "x"]}, "a" * 300: _GOOD},
+            }
+        ),
+        json.dumps({"format": FORMAT, "objects": {"ok_one": _GOOD, "gone": {"mesh": "/nonexistent/gone.stl"}}}),
+        json.dumps({"objects": {"ok_two": _GOOD}}),  # no format key (no release wrote one): ignored
     ],
 )
 def test_bad_registry_never_breaks_import(content: str, tmp_path: Path) -> None:

@@ -234,25 +234,12 @@ def test_task_family_and_track_are_checked(good):
     assert validate_result(good) is good
 
 
-def test_schema_v2_files_are_read_as_v4(good):
-    v2 = copy.deepcopy(good)
-    v2["schema_version"] = 2
-    del v2["task"]["family"], v2["track"], v2["assets"]
-    for run in v2["runs"]:
-        del run["model_sha256"]
-    for entry in v2["results"]:
-        del entry["asset_sha256"]
-    read = validate_result(v2)
-    assert read["schema_version"] == 4 and read["task"]["family"] == "rotate" and "track" not in read
-    assert read["assets"] is None and all(r["model_sha256"] is None for r in read["runs"])  # not recorded
-    assert all(e["asset_sha256"] is None for e in read["results"])
-    unchanged = ("schema_version", "assets", "runs", "results", "task")
-    assert {k: v for k, v in read.items() if k not in unchanged} == {k: v for k, v in v2.items() if k not in unchanged}
-    assert read["task"] == {"family": "rotate", **v2["task"]}
-    assert v2["schema_version"] == 2 and "family" not in v2["task"]  # the caller's document is not changed
-    v2_family = copy.deepcopy(v2)
-    v2_family["task"]["family"] = "reorient"  # version 2 had no family field
-    assert [i.path for i in _issues(v2_family)] == ["$.task.family"]
+def test_other_schema_versions_are_refused_in_one_issue(good):
+    for version in (1, 2, 3, 5):
+        other = copy.deepcopy(good)
+        other["schema_version"] = version
+        (issue,) = _issues(other)
+        assert issue.path == "$.schema_version" and "re-run" in issue.message
 
 
 def test_committed_entries_stay_valid():

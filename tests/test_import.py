@@ -88,7 +88,9 @@ def test_persisted_custom_objects_are_registered_at_import(tmp_path):
     home.mkdir()
     mesh = tmp_path / "thing.stl"
     mesh.write_bytes(b"solid t\nendsolid t\n")  # never read: registering needs no asset work
-    (home / "custom_objects.json").write_text(json.dumps({"objects": {"my_thing": {"mesh": str(mesh)}}}))
+    (home / "custom_objects.json").write_text(
+        json.dumps({"format": "dexbench-custom-objects/1", "objects": {"my_thing": {"mesh": str(mesh)}}})
+    )
     code = (
         "import json, gymnasium as gym, dexbench\n"
         "ids = [i for i in gym.registry if 'my_thing' in i]\n"

@@ -185,7 +185,7 @@ def test_one_table_per_task_and_track(tmp_path, root, per_object, monkeypatch):
 
 
 def test_committed_entries_build(capsys):
-    """The committed entries (schema version 2 files) build into the rotate task's table: ranked on the current
+    """The committed entries build into the rotate task's table: ranked on the current
     env version, listed as superseded (never ranked) on a past one."""
     from pathlib import Path
 

@@ -1,8 +1,8 @@
 """Validation of result files: strict parsing, the JSON Schema, then semantic rules (one function each).
 
-Every problem is an :class:`Issue` naming the JSON path and the rule. Version 2 files (rotation only) are read
-as version 3 (:func:`~dexbench.eval.schema.upgrade_result`); version 1 files (evaluation seeds of one policy)
-are refused with one issue: their seeds are not training runs, so they cannot be migrated honestly.
+Every problem is an :class:`Issue` naming the JSON path and the rule. Files of another schema version are
+refused with one issue (version 1 files, evaluation seeds of one policy, cannot be migrated honestly: their seeds
+are not training runs).
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ import numpy as np
 from dexbench.eval.aggregates import compute_aggregates, object_summary
 from dexbench.eval.card import PolicyCardError, check_json_value, strict_json_loads
 from dexbench.eval.protocol import DEFAULT_TRACK, PROTOCOLS, TRACKS, episode_seeds, protocol_record, track_offers
-from dexbench.eval.schema import SCHEMA_VERSION, UPGRADABLE_VERSIONS, objects_sha256, result_schema, upgrade_result
+from dexbench.eval.schema import SCHEMA_VERSION, objects_sha256, result_schema
 from dexbench.objects import SPLITS, UnknownObjectError, get_object
 from dexbench.tasks import TASKS, TaskSpec
 
@@ -90,7 +90,7 @@ def _validator() -> Any:
 
 
 def schema_issues(doc: Any) -> list[Issue]:
-    """Problems against the JSON Schema (of the current version: upgrade older documents first)."""
+    """Problems against the JSON Schema (of the current version)."""
     validator = _validator()
     return [
         Issue(_json_path(err.absolute_path), f"schema: {err.validator}", err.message[:300])
@@ -101,22 +101,8 @@ def schema_issues(doc: Any) -> list[Issue]:
 def version_issues(doc: Any) -> list[Issue]:
     """A clear refusal of other schema versions (before the schema's many messages)."""
     version = doc.get("schema_version") if isinstance(doc, dict) else None
-    rule = f"schema version {SCHEMA_VERSION} (or {', '.join(map(str, UPGRADABLE_VERSIONS))}, read as it)"
+    rule = f"schema version {SCHEMA_VERSION}"
     if version == SCHEMA_VERSION:
-        return []
-    if version in UPGRADABLE_VERSIONS:
-        task = doc.get("task")
-        if version == 2 and isinstance(task, dict) and "family" in task:
-            return [
-                Issue(
-                    "$.task.family",
-                    rule,
-                    f"schema version {version} files have no task family (they are "
-                    f"rotation results); a result naming its family is schema version 3 or later",
-                )
-            ]
-        if version == 3 and isinstance(task, dict) and "family" not in task:
-            return [Issue("$.task.family", rule, "schema version 3 files name their task family")]
         return []
     if version == 1:
         return [
@@ -128,7 +114,14 @@ def version_issues(doc: Any) -> list[Issue]:
                 f"`dexbench eval --policy RUN1 --policy RUN2 ...` to write a version {SCHEMA_VERSION} file",
             )
         ]
-    return [Issue("$.schema_version", rule, f"unsupported schema version {version!r:.40}")]
+    return [
+        Issue(
+            "$.schema_version",
+            rule,
+            f"unsupported schema version {version!r:.40}; re-run `dexbench eval` to write a version "
+            f"{SCHEMA_VERSION} file",
+        )
+    ]
 
 
 def result_task(doc: dict[str, Any]) -> TaskSpec | None:
@@ -501,13 +494,11 @@ def _compare(expected: Any, actual: Any, path: str, issues: list[Issue]) -> None
 
 
 def validate_result(doc: Any, source: str = "<result>") -> dict[str, Any]:
-    """The document (a version 2 one upgraded to version 3) if it passes the schema and the semantic rules.
+    """The document if it passes the schema and the semantic rules.
 
     Raises :class:`ResultValidationError` listing every problem otherwise.
     """
-    issues = version_issues(doc)
-    doc = upgrade_result(doc)
-    issues = issues or schema_issues(doc)
+    issues = version_issues(doc) or schema_issues(doc)
     if not issues:
         issues = semantic_issues(doc)
     if issues:
