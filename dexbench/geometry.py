@@ -29,7 +29,6 @@ from typing import Any, Literal
 
 import numpy as np
 
-from dexbench import hand
 from dexbench.checks import is_int
 from dexbench.dynamics import CURRENT, Dynamics
 from dexbench.rotations import euler_to_quat, quat_to_mat
@@ -228,10 +227,10 @@ class ObjectGeometry:
         rotated = self.mesh_to_body(corners)
         return np.stack([rotated.min(axis=0), rotated.max(axis=0)])
 
-    def spawn_position(self, clearance: float) -> tuple[float, float, float]:
-        """Nominal spawn point of the COM: above the palm, ``clearance`` under the lowest point (any yaw)."""
+    def spawn_position(self, clearance: float, palm: tuple[float, float, float]) -> tuple[float, float, float]:
+        """Nominal spawn point of the COM above ``palm`` (a hand's palm point): ``clearance`` under the lowest point."""
         z_min = float(self.body_frame_bounds()[0, 2])
-        return (hand.OBJECT_XY[0], hand.OBJECT_XY[1], hand.PALM_SURFACE_Z + clearance - z_min)
+        return (palm[0], palm[1], palm[2] + clearance - z_min)
 
 
 def check_collision_mode(collision: str) -> None:

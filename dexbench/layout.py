@@ -14,7 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import NamedTuple
 
-from dexbench.hand import JOINTS
+from dexbench.hands.shadow import SHADOW
 
 #: Size of ``obs["achieved_goal"]`` and ``obs["desired_goal"]``: a unit quaternion (w, x, y, z).
 GOAL_DIM = 4
@@ -72,17 +72,23 @@ class ObservationLayout(NamedTuple):
 
 _XYZ = ("x", "y", "z")
 
-#: The 61-d state observation, block by block, in order.
-OBS_LAYOUT = ObservationLayout(
-    *_build(
-        ("hand_qpos", "hand joint position", "rad", JOINTS),
-        ("hand_qvel", "hand joint velocity", "rad/s", JOINTS),
-        ("object_pos", "object position (centre of mass, world frame)", "m", _XYZ),
-        ("object_quat", "object quaternion (`w x y z`, world frame)", "-", ("w", "x", "y", "z")),
-        ("object_linvel", "object linear velocity (world frame)", "m/s", _XYZ),
-        ("object_angvel", "object angular velocity (object frame)", "rad/s", _XYZ),
+
+def observation_layout(joints: tuple[str, ...]) -> ObservationLayout:
+    """The state observation's blocks of a hand with ``joints`` (qpos order), then the object's."""
+    return ObservationLayout(
+        *_build(
+            ("hand_qpos", "hand joint position", "rad", joints),
+            ("hand_qvel", "hand joint velocity", "rad/s", joints),
+            ("object_pos", "object position (centre of mass, world frame)", "m", _XYZ),
+            ("object_quat", "object quaternion (`w x y z`, world frame)", "-", ("w", "x", "y", "z")),
+            ("object_linvel", "object linear velocity (world frame)", "m/s", _XYZ),
+            ("object_angvel", "object angular velocity (object frame)", "rad/s", _XYZ),
+        )
     )
-)
+
+
+#: The 61-d state observation of the default hand (the Shadow hand), block by block, in order.
+OBS_LAYOUT = observation_layout(SHADOW.joints)
 
 #: Size of ``obs["observation"]``.
 OBS_DIM: int = OBS_LAYOUT[-1].stop

@@ -1,6 +1,6 @@
-"""Build the MuJoCo model in code: the Shadow hand template plus one prepared object and its goal marker.
+"""Build the MuJoCo model in code: a hand's template scene plus one prepared object and its goal marker.
 
-The object body and the goal marker are compiled at a placeholder position (:data:`PLACEHOLDER_POS`): where
+The object body and the goal marker are compiled at a placeholder position (:func:`placeholder_pos`): where
 the object spawns is a reset-time value (``ObjectGeometry.spawn_position`` + noise), so one compiled model
 serves every spawn setting. Reset writes the object's free joint and moves the marker (``mocap_pos``).
 """
@@ -10,8 +10,9 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from dexbench import hand
 from dexbench.geometry import ObjectGeometry
+from dexbench.hands import HandSpec
+from dexbench.hands.shadow import SHADOW
 
 #: Names of the elements this module adds.
 OBJECT_BODY = "object"
@@ -21,8 +22,15 @@ OBJECT_RGBA = (0.85, 0.55, 0.3, 1.0)
 TARGET_RGBA = (0.2, 0.45, 1.0, 0.5)
 #: Damping of the object's free joint, as in the original scene.
 OBJECT_JOINT_DAMPING = 0.01
-#: Where the object body (and, offset, the marker) sit in the compiled model; reset moves both.
-PLACEHOLDER_POS = (hand.OBJECT_XY[0], hand.OBJECT_XY[1], hand.PALM_SURFACE_Z + 0.05)
+#: Height above the palm point where the object body (and, offset, the marker) sit in the compiled model; reset
+#: moves both.
+PLACEHOLDER_HEIGHT = 0.05
+
+
+def placeholder_pos(hand: HandSpec = SHADOW) -> tuple[float, float, float]:
+    """Where the object body sits in a compiled scene of ``hand`` (before any reset)."""
+    x, y, z = hand.palm_point
+    return (x, y, z + PLACEHOLDER_HEIGHT)
 
 
 def _principal_inertia(inertia: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -35,12 +43,12 @@ def _principal_inertia(inertia: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.maximum(moments, 1e-12), quat
 
 
-def _template_mjspec() -> mujoco.MjSpec:
-    folder = hand.assets_dir()
-    mjspec = mujoco.MjSpec.from_file(str(folder / hand.SCENE_XML))
+def _template_mjspec(hand: HandSpec) -> mujoco.MjSpec:
+    folder = hand.model_folder()
+    mjspec = mujoco.MjSpec.from_file(str(folder / hand.scene_xml))
     mjspec.meshdir = str((folder / mjspec.meshdir).resolve())
     mjspec.texturedir = str((folder / mjspec.texturedir).resolve())
-    for name in hand.TEMPLATE_OBJECT_BODIES:
+    for name in hand.template_object_bodies:
         mjspec.delete(mjspec.body(name))
     # Size contact/constraint buffers from the arena instead of the template's fixed njmax/nconmax: objects
     # with many convex pieces make more contacts than the template's block.
@@ -49,10 +57,10 @@ def _template_mjspec() -> mujoco.MjSpec:
     return mjspec
 
 
-def _add_object_body(mjspec: mujoco.MjSpec, obj: ObjectGeometry, hull_names: list[str]) -> None:
+def _add_object_body(mjspec: mujoco.MjSpec, obj: ObjectGeometry, hull_names: list[str], hand: HandSpec) -> None:
     geom_quat, rot = obj.geom_quat(), obj.geom_rotation()
     geom_pos = obj.mesh_to_body(np.zeros(3))  # the body origin sits at the centre of mass
-    body = mjspec.worldbody.add_body(name=OBJECT_BODY, pos=list(PLACEHOLDER_POS))
+    body = mjspec.worldbody.add_body(name=OBJECT_BODY, pos=list(placeholder_pos(hand)))
     body.add_joint(name=OBJECT_JOINT, type=mujoco.mjtJoint.mjJNT_FREE, damping=OBJECT_JOINT_DAMPING)
     moments, iquat = _principal_inertia(rot @ np.asarray(obj.inertia) @ rot.T)
     body.explicitinertial = True
@@ -87,8 +95,8 @@ def _add_object_body(mjspec: mujoco.MjSpec, obj: ObjectGeometry, hull_names: lis
     body.add_site(name="object:center", size=[0.005, 0.005, 0.005], rgba=[1, 0, 0, 0])
 
 
-def _add_goal_marker(mjspec: mujoco.MjSpec, obj: ObjectGeometry) -> None:
-    marker_pos = np.asarray(PLACEHOLDER_POS) + np.asarray(hand.GOAL_MARKER_OFFSET)
+def _add_goal_marker(mjspec: mujoco.MjSpec, obj: ObjectGeometry, hand: HandSpec) -> None:
+    marker_pos = np.asarray(placeholder_pos(hand)) + np.asarray(hand.goal_marker_offset)
     target = mjspec.worldbody.add_body(name=TARGET_BODY, pos=marker_pos, mocap=True)
     target.add_geom(
         name="target:visual",
@@ -104,23 +112,23 @@ def _add_goal_marker(mjspec: mujoco.MjSpec, obj: ObjectGeometry) -> None:
     )
 
 
-def build_mjspec(obj: ObjectGeometry) -> mujoco.MjSpec:
-    """The full scene as an ``MjSpec``: hand, object (free body) and a mocap goal marker."""
-    mjspec = _template_mjspec()
+def build_mjspec(obj: ObjectGeometry, hand: HandSpec = SHADOW) -> mujoco.MjSpec:
+    """The full scene as an ``MjSpec``: ``hand``, object (free body) and a mocap goal marker."""
+    mjspec = _template_mjspec(hand)
     visual = mjspec.add_mesh(name="object:visual", file=str(obj.visual_mesh))
     visual.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL  # rendering only; never used for mass
     hull_names = []
     for i, path in enumerate(obj.collision_meshes):
         hull_names.append(f"object:hull{i:03d}")
         mjspec.add_mesh(name=hull_names[-1], file=str(path))
-    _add_object_body(mjspec, obj, hull_names)
-    _add_goal_marker(mjspec, obj)
+    _add_object_body(mjspec, obj, hull_names, hand)
+    _add_goal_marker(mjspec, obj, hand)
     return mjspec
 
 
-def build_model(obj: ObjectGeometry) -> mujoco.MjModel:
-    """Compile the scene for ``obj``; see :func:`build_mjspec`."""
-    return build_mjspec(obj).compile()
+def build_model(obj: ObjectGeometry, hand: HandSpec = SHADOW) -> mujoco.MjModel:
+    """Compile the scene for ``obj`` on ``hand``; see :func:`build_mjspec`."""
+    return build_mjspec(obj, hand).compile()
 
 
 #: Named render cameras (``env.render(camera=name)``): free cameras as (look-at offset from the palm's object
@@ -134,12 +142,12 @@ CAMERAS: dict[str, tuple[tuple[float, float, float], float, float, float]] = {
 }
 
 
-def render_camera(name: str = "default") -> mujoco.MjvCamera:
+def render_camera(name: str = "default", hand: HandSpec = SHADOW) -> mujoco.MjvCamera:
     """The free camera ``name`` of :data:`CAMERAS` (``ValueError`` naming the known ones for another name)."""
     if name not in CAMERAS:
         raise ValueError(f"camera {name!r:.40} is not a dexbench camera; known: {sorted(CAMERAS)}")
     (dx, dy, z), distance, azimuth, elevation = CAMERAS[name]
     camera = mujoco.MjvCamera()
-    camera.lookat[:] = (hand.OBJECT_XY[0] + dx, hand.OBJECT_XY[1] + dy, z)
+    camera.lookat[:] = (hand.object_xy[0] + dx, hand.object_xy[1] + dy, z)
     camera.distance, camera.azimuth, camera.elevation = distance, azimuth, elevation
     return camera

@@ -14,11 +14,13 @@ from typing import Any, NamedTuple
 import mujoco
 import numpy as np
 
-from dexbench import hand, scene
+from dexbench import scene
 from dexbench.dynamics import CURRENT, Dynamics
 from dexbench.geometry import COLLISION_MODES, CollisionMode, ObjectGeometry, check_collision_mode, load_geometry
+from dexbench.hands import HandSpec
+from dexbench.hands.shadow import SHADOW
 from dexbench.objects import ObjectSpec, get_object
-from dexbench.tasks.base import ACTION_DIM, SpawnFrame
+from dexbench.tasks.base import SpawnFrame
 
 __all__ = [
     "COLLISION_MODES",
@@ -41,11 +43,13 @@ class ObjectModel:
         object_spec: the object (name, split, mesh facts).
         geometry: its prepared geometry and mass properties.
         model: the compiled ``MjModel`` (shared: never mutate it).
+        hand: the hand of the scene.
     """
 
     object_spec: ObjectSpec
     geometry: ObjectGeometry
     model: mujoco.MjModel
+    hand: HandSpec = SHADOW
 
     @property
     def asset_metadata(self) -> dict[str, Any]:
@@ -53,24 +57,26 @@ class ObjectModel:
         return dict(self.geometry.metadata)
 
 
-_CACHE: dict[tuple[str, str, Dynamics], ObjectModel] = {}
-_SIMS: dict[tuple[str, str, float, Dynamics], ObjectSim] = {}
+_CACHE: dict[tuple[str, str, Dynamics, str], ObjectModel] = {}
+_SIMS: dict[tuple[str, str, float, Dynamics, str], ObjectSim] = {}
 _LOCK = threading.Lock()
 
 
-def object_model(name: str, collision: CollisionMode = "coacd", dynamics: Dynamics = CURRENT) -> ObjectModel:
+def object_model(
+    name: str, collision: CollisionMode = "coacd", dynamics: Dynamics = CURRENT, hand: HandSpec = SHADOW
+) -> ObjectModel:
     """The compiled scene of object ``name`` under an env version's ``dynamics``; cached per process.
 
     Prepares its asset first if needed.
     """
     check_collision_mode(collision)
     object_spec = get_object(name)
-    key = (object_spec.name, collision, dynamics)
+    key = (object_spec.name, collision, dynamics, hand.name)
     with _LOCK:
         cached = _CACHE.get(key)
         if cached is None:
             geometry = load_geometry(object_spec.name, collision, dynamics)
-            cached = _CACHE[key] = ObjectModel(object_spec, geometry, scene.build_model(geometry))
+            cached = _CACHE[key] = ObjectModel(object_spec, geometry, scene.build_model(geometry, hand), hand)
         return cached
 
 
@@ -97,14 +103,14 @@ def _contiguous(adr: np.ndarray) -> bool:
     return bool(np.array_equal(adr, np.arange(adr[0], adr[0] + len(adr))))
 
 
-def state_slices(model: mujoco.MjModel) -> StateSlices:
+def state_slices(model: mujoco.MjModel, hand: HandSpec = SHADOW) -> StateSlices:
     """qpos/qvel slices of the 24 hand joints and of the object's free joint, checked to be contiguous."""
-    qpos_adr = np.array([model.joint(j).qposadr[0] for j in hand.JOINTS])
-    dof_adr = np.array([model.joint(j).dofadr[0] for j in hand.JOINTS])
+    qpos_adr = np.array([model.joint(j).qposadr[0] for j in hand.joints])
+    dof_adr = np.array([model.joint(j).dofadr[0] for j in hand.joints])
     if not (_contiguous(qpos_adr) and _contiguous(dof_adr)):
         raise RuntimeError("hand joints are not contiguous in qpos/qvel; the hand model changed")
     obj = model.joint(scene.OBJECT_JOINT)
-    q0, d0, n = int(obj.qposadr[0]), int(obj.dofadr[0]), len(hand.JOINTS)
+    q0, d0, n = int(obj.qposadr[0]), int(obj.dofadr[0]), len(hand.joints)
     return StateSlices(
         slice(int(qpos_adr[0]), int(qpos_adr[0]) + n),
         slice(int(dof_adr[0]), int(dof_adr[0]) + n),
@@ -170,12 +176,12 @@ class ObjectSim:
 
 
 def _derive_sim(obj: ObjectModel, spawn_clearance: float) -> ObjectSim:
-    m = obj.model
-    act_ids = np.array([m.actuator(a).id for a in hand.ACTUATORS])
-    if not np.array_equal(act_ids, np.arange(ACTION_DIM)):
-        raise RuntimeError("actuator order differs from dexbench.hand.ACTUATORS; the hand model changed")
+    m, hand = obj.model, obj.hand
+    act_ids = np.array([m.actuator(a).id for a in hand.actuators])
+    if not np.array_equal(act_ids, np.arange(hand.action_dim)):
+        raise RuntimeError(f"actuator order differs from the {hand.name} hand spec's; the hand model changed")
     lo, hi = m.actuator_ctrlrange[:, 0].copy(), m.actuator_ctrlrange[:, 1].copy()
-    slices = state_slices(m)
+    slices = state_slices(m, hand)
     body = m.body(scene.OBJECT_BODY).id
     indices = ObjectIndices(
         qpos=slices.object_qpos,
@@ -186,7 +192,8 @@ def _derive_sim(obj: ObjectModel, spawn_clearance: float) -> ObjectSim:
     geometry = obj.geometry
     lo_b, hi_b = np.asarray(geometry.bounds[0]), np.asarray(geometry.bounds[1])
     box = np.array([[x, y, z] for x in (lo_b[0], hi_b[0]) for y in (lo_b[1], hi_b[1]) for z in (lo_b[2], hi_b[2])])
-    spawn = SpawnFrame(geometry.spawn_position(spawn_clearance), geometry.mesh_to_body(box))
+    spawn = SpawnFrame(geometry.spawn_position(spawn_clearance, hand.palm_point), geometry.mesh_to_body(box),
+                       hand.palm_surface_z)  # fmt: skip
     return ObjectSim(
         name=obj.object_spec.name,
         object_model=obj,
@@ -195,14 +202,16 @@ def _derive_sim(obj: ObjectModel, spawn_clearance: float) -> ObjectSim:
         ctrl_center=(hi + lo) / 2.0,
         ctrl_half=(hi - lo) / 2.0,
         spawn=spawn,
-        marker_pos=np.asarray(spawn.position) + np.asarray(hand.GOAL_MARKER_OFFSET),
+        marker_pos=np.asarray(spawn.position) + np.asarray(hand.goal_marker_offset),
     )
 
 
-def object_sim(name: str, collision: CollisionMode, spawn_clearance: float, dynamics: Dynamics = CURRENT) -> ObjectSim:
-    """The :class:`ObjectSim` of ``name`` (compiles its scene on first use in this process); cached."""
-    obj = object_model(name, collision, dynamics)
-    key = (obj.object_spec.name, collision, float(spawn_clearance), dynamics)
+def object_sim(
+    name: str, collision: CollisionMode, spawn_clearance: float, dynamics: Dynamics = CURRENT, hand: HandSpec = SHADOW
+) -> ObjectSim:
+    """The :class:`ObjectSim` of ``name`` on ``hand`` (compiles its scene on first use in this process); cached."""
+    obj = object_model(name, collision, dynamics, hand)
+    key = (obj.object_spec.name, collision, float(spawn_clearance), dynamics, hand.name)
     with _LOCK:
         sim = _SIMS.get(key)
         if sim is None:

@@ -116,7 +116,7 @@ def site(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_build_outputs(site: Path) -> None:
     """Every page exists; generated tables carry the data they are generated from."""
     import dexbench
-    from dexbench import hand
+    from dexbench.hands import shadow as hand
 
     for page in [*PAGES.values(), "cli.html", "api.html", "assets.html", "credits.html", "point_cloud.html"]:
         assert (site / page).is_file(), page

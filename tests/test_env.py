@@ -10,9 +10,10 @@ from gymnasium.utils.env_checker import check_env
 from scipy.spatial.transform import Rotation
 
 import dexbench
-from dexbench import env_id, hand
+from dexbench import env_id
 from dexbench.envs import reset_stages as stages
 from dexbench.envs.hand_env import DexRotateEnv
+from dexbench.hands import shadow as hand
 from dexbench.layout import OBS_DIM, OBS_LAYOUT
 from dexbench.presets import EASY
 from dexbench.tasks.rotate import RotateConfig
@@ -392,7 +393,7 @@ def test_spawn_is_a_reset_time_value():
     assert far.spawn_pos[2] - near.spawn_pos[2] == pytest.approx(0.02)
     far.reset(seed=0)
     marker = far.data.mocap_pos[far.object_indices.mocap]
-    np.testing.assert_allclose(marker, np.asarray(far.spawn_pos) + hand.GOAL_MARKER_OFFSET)
+    np.testing.assert_allclose(marker, np.asarray(far.spawn_pos) + hand.SHADOW.goal_marker_offset)
 
 
 def test_readme_observation_row_follows_the_layout():

@@ -135,7 +135,7 @@ def test_spawn_clears_the_palm_for_any_orientation():
         quat = reorient.quat_from_angle_and_axis(rng.uniform(-np.pi, np.pi), rng.uniform(-1, 1, 3))
         pos = frame.lifted_for(quat, 0.005)
         lowest = (frame.corners @ dexbench.rotations.quats_to_mats(quat).T)[:, 2].min() + pos[2]
-        assert lowest == pytest.approx(dexbench.hand.PALM_SURFACE_Z + 0.005, abs=1e-12)
+        assert lowest == pytest.approx(dexbench.hands.shadow.SHADOW.palm_surface_z + 0.005, abs=1e-12)
 
 
 def test_every_reorient_id_makes_with_the_reorient_config():

@@ -9,8 +9,8 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from dexbench import hand
 from dexbench.envs.reset_stages import penetration_depth
+from dexbench.hands import shadow as hand
 from dexbench_assets import load_manifest
 
 #: ``<body name="object" pos="1 0.87 0.2">`` in every ``dex_envs/assets/hand/manipulate_<name>.xml`` (geometry-dex).
@@ -64,7 +64,7 @@ def original_scene(entry: dict[str, Any], root: Path) -> mujoco.MjModel:
     spec = mujoco.MjSpec.from_file(str(folder / hand.SCENE_XML))
     spec.meshdir = str((folder / spec.meshdir).resolve())
     spec.texturedir = str((folder / spec.texturedir).resolve())
-    for body_name in hand.TEMPLATE_OBJECT_BODIES:
+    for body_name in hand.SHADOW.template_object_bodies:
         spec.delete(spec.body(body_name))
     spec.nconmax, spec.njmax = -1, -1
     name = _add_object_mesh(spec, entry, root)

@@ -70,7 +70,7 @@ def measure_object(name: str, entry: dict, yaws: np.ndarray, collision: str) -> 
     com_offset = data.xipos[body] - data.xpos[body]
     ours_model = object_model(name, collision)
     ours_adr = int(ours_model.model.joint("object:joint").qposadr[0])
-    spawn = ours_model.geometry.spawn_position(RotateConfig().spawn_clearance)
+    spawn = ours_model.geometry.spawn_position(RotateConfig().spawn_clearance, ours_model.hand.palm_point)
     ours = penetrations(ours_model.model, ours_adr, np.asarray(spawn), yaws)
     return {
         "engine_max": engine_penetration()[name],

@@ -85,7 +85,6 @@ def _scene(req: object, hulls: list[trimesh.Trimesh]) -> mujoco.MjModel:
     """The hand scene with ``hulls`` as the object's collision pieces."""
     from dexbench.objects import get_object
     from dexbench.scene import ObjectGeometry, build_model
-    from dexbench.scene_cache import spawn_position
     from dexbench_assets.processing import write_binary_stl
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -104,7 +103,7 @@ def _scene(req: object, hulls: list[trimesh.Trimesh]) -> mujoco.MjModel:
             inertia=tuple(map(tuple, np.eye(3) * 1e-5)),
             bounds=tuple(map(tuple, both.bounds)),
         )
-        return build_model(geom, spawn_position(geom, 0.005))
+        return build_model(geom)
 
 
 def _step_seconds(model: mujoco.MjModel, steps: int) -> float:

@@ -19,7 +19,8 @@ from dexbench import scene
 from dexbench.checks import is_int
 from dexbench.envs import reset_stages as stages
 from dexbench.geometry import CollisionMode, check_collision_mode
-from dexbench.layout import OBS_LAYOUT
+from dexbench.hands import DEFAULT_HAND, get_hand
+from dexbench.layout import observation_layout
 from dexbench.rotations import quat_angle, quat_angle_scalar
 from dexbench.scene_cache import ObjectIndices, ObjectModel, ObjectSim, object_sim
 from dexbench.tasks import DEFAULT_TASK, TaskSpec, get_task
@@ -37,7 +38,6 @@ from dexbench.tasks.base import (
 __all__ = ["ACTION_DIM", "REWARD_TYPES", "RESET_OPTIONS", "DexHandEnv", "DexRotateEnv", "ResetError"]
 
 _STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
-_OBJECT_QUAT = OBS_LAYOUT.object_quat.slice
 
 
 class ResetError(RuntimeError):
@@ -114,6 +114,7 @@ class DexHandEnv(gym.Env):
         height: image height for rendering.
         version: the env version whose dynamics to simulate (default: the task's current one; past ones:
             :mod:`dexbench.dynamics`); the registered ids set it.
+        hand: the robot hand (:data:`dexbench.hands.HANDS`; default ``"shadow"``, the one of every id).
     """
 
     metadata = {"render_modes": ["rgb_array", "depth_array"], "render_fps": 25}
@@ -129,9 +130,11 @@ class DexHandEnv(gym.Env):
         height: int = 256,
         task: str | TaskSpec = DEFAULT_TASK,
         version: int | None = None,
+        hand: str = DEFAULT_HAND,
         _registered: Mapping[str, Any] | None = None,
     ) -> None:
         self.task = get_task(task)
+        self.hand = get_hand(hand)
         self.version = self.task.version if version is None else version
         self.dynamics = self.task.dynamics_of(self.version)
         check_registered(
@@ -152,6 +155,7 @@ class DexHandEnv(gym.Env):
             height=height,
             task=self.task.name,
             **({} if self.version == self.task.version else {"version": self.version}),
+            **({} if self.hand.name == DEFAULT_HAND else {"hand": self.hand.name}),
         )
         self.config = self.task.config(config)
         self.reward_type = reward_type
@@ -160,14 +164,18 @@ class DexHandEnv(gym.Env):
         self.width, self.height = int(width), int(height)
         self._renderer: mujoco.Renderer | None = None
         self._datas: dict[str, mujoco.MjData] = {}
-        self.observation_space = observation_space()
-        self.action_space = action_space()
+        layout = observation_layout(self.hand.joints)
+        self._object_quat = layout.object_quat.slice
+        self.observation_space = observation_space(layout[-1].stop)
+        self.action_space = action_space(self.hand.action_dim)
         self._load(object_name)
 
     # ----------------------------------------------------------------------------------------------- model
     def _load(self, object_name: str) -> None:
         """Switch to the compiled scene of ``object_name``; models are shared per process, data kept per env."""
-        self._sim: ObjectSim = object_sim(object_name, self.collision, self.config.spawn_clearance, self.dynamics)
+        self._sim: ObjectSim = object_sim(
+            object_name, self.collision, self.config.spawn_clearance, self.dynamics, self.hand
+        )
         self.model = self._sim.model
         if self._sim.name not in self._datas:
             self._datas[self._sim.name] = mujoco.MjData(self.model)
@@ -281,9 +289,11 @@ class DexHandEnv(gym.Env):
         try:
             a = np.asarray(action, dtype=np.float64)
         except (TypeError, ValueError):
-            raise ValueError(f"action must be a ({ACTION_DIM},) array of numbers, got {action!r:.60}") from None
-        if a.shape != (ACTION_DIM,):
-            raise ValueError(f"action must have shape ({ACTION_DIM},), got {a.shape}")
+            raise ValueError(
+                f"action must be a ({self.hand.action_dim},) array of numbers, got {action!r:.60}"
+            ) from None
+        if a.shape != (self.hand.action_dim,):
+            raise ValueError(f"action must have shape ({self.hand.action_dim},), got {a.shape}")
         if not np.isfinite(a).all():
             bad = np.flatnonzero(~np.isfinite(a)).tolist()
             raise ValueError(f"action has non-finite values (NaN/inf) at indices {bad}; actions must be finite")
@@ -299,7 +309,7 @@ class DexHandEnv(gym.Env):
         observation = np.concatenate(
             (d.qpos[self._hand_q], d.qvel[self._hand_v], d.qpos[self._obj_q], d.qvel[self._obj_v])
         )
-        quat = observation[_OBJECT_QUAT].copy()  # the object quaternion, already gathered above
+        quat = observation[self._object_quat].copy()  # the object quaternion, already gathered above
         return {"observation": observation, "achieved_goal": quat, "desired_goal": self._goal.copy()}
 
     def _info(self, obs: dict[str, np.ndarray]) -> dict[str, Any]:
@@ -336,7 +346,7 @@ class DexHandEnv(gym.Env):
         if self.render_mode is None:
             gym.logger.warn("render() called without render_mode; pass render_mode='rgb_array'")
             return None
-        view = scene.render_camera(camera)
+        view = scene.render_camera(camera, self.hand)
         if self._renderer is None:
             self._renderer = mujoco.Renderer(self.model, height=self.height, width=self.width)
             if self.render_mode == "depth_array":

@@ -6,6 +6,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from dexbench.checks import is_int
+from dexbench.hands import get_hand
 from dexbench.tasks import get_task
 
 RESERVED_ENV_KWARGS = ("collision", "max_episode_steps", "render_mode")
@@ -13,7 +14,7 @@ RESERVED_ENV_KWARGS = ("collision", "max_episode_steps", "render_mode")
 
 #: ``gymnasium.make`` kwargs an evaluation env takes besides the reserved ones (all of ``DexHandEnv``'s but the
 #: object and the task, which the harness sets per unit).
-ENV_KWARGS = ("reward_type", "config", "width", "height")
+ENV_KWARGS = ("reward_type", "config", "width", "height", "hand")
 
 
 def check_env_kwargs(env_kwargs: Mapping[str, Any], task: str) -> None:
@@ -32,6 +33,8 @@ def check_env_kwargs(env_kwargs: Mapping[str, Any], task: str) -> None:
     try:
         if "reward_type" in env_kwargs:
             check_reward_type(env_kwargs["reward_type"])
+        if "hand" in env_kwargs:
+            get_hand(env_kwargs["hand"])
         get_task(task).config_class.from_value(env_kwargs.get("config"))
         for key in ("width", "height"):
             if key in env_kwargs and (not is_int(env_kwargs[key]) or not 1 <= env_kwargs[key] <= 8192):

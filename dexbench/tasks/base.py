@@ -20,7 +20,7 @@ import numpy as np
 from gymnasium import spaces
 
 from dexbench.dynamics import CURRENT, Dynamics
-from dexbench.hand import PALM_SURFACE_Z
+from dexbench.hands.shadow import SHADOW
 from dexbench.layout import GOAL_DIM, OBS_DIM
 from dexbench.rotations import quats_to_mats
 
@@ -31,27 +31,29 @@ REWARD_TYPES: tuple[RewardType, ...] = ("sparse", "dense")
 RESET_OPTIONS = ("object",)
 #: Keys of every step and reset info dict, in this order (the vector env adds gymnasium's ``_key`` masks).
 INFO_KEYS = ("is_success", "rotation_error", "dropped", "object")
-#: Actuators of the Shadow hand (one action entry each).
-ACTION_DIM = 20
+#: The default hand's palm surface (the ``drop_height`` bound).
+_PALM_Z = SHADOW.palm_surface_z
+#: Actuators of the default hand, the Shadow hand (one action entry each).
+ACTION_DIM = SHADOW.action_dim
 
 _C = TypeVar("_C", bound="TaskConfig")
 
 
-def observation_space() -> spaces.Dict:
-    """The observation space of every task (one env; the vector env batches it)."""
+def observation_space(obs_dim: int = OBS_DIM) -> spaces.Dict:
+    """The observation space of every task (one env; the vector env batches it); ``obs_dim``: the hand's."""
     inf = np.inf
     return spaces.Dict(
         {
-            "observation": spaces.Box(-inf, inf, (OBS_DIM,), np.float64),
+            "observation": spaces.Box(-inf, inf, (obs_dim,), np.float64),
             "achieved_goal": spaces.Box(-inf, inf, (GOAL_DIM,), np.float64),
             "desired_goal": spaces.Box(-inf, inf, (GOAL_DIM,), np.float64),
         }
     )
 
 
-def action_space() -> spaces.Box:
-    """The action space of every task: absolute joint-position targets in [-1, 1] per actuator."""
-    return spaces.Box(-1.0, 1.0, (ACTION_DIM,), np.float32)
+def action_space(action_dim: int = ACTION_DIM) -> spaces.Box:
+    """The action space of every task: absolute joint-position targets in [-1, 1] per actuator of the hand."""
+    return spaces.Box(-1.0, 1.0, (action_dim,), np.float32)
 
 
 # ------------------------------------------------------------------------------------------ config
@@ -133,7 +135,7 @@ class TaskConfig:
         "position_noise": (0.0, 0.05, True, "m, >= 0 and <= 0.05"),
         "spawn_clearance": (0.0, 0.05, True, "m, >= 0 and <= 0.05"),
         "max_penetration": (0.0, 0.01, True, "m, >= 0 and <= 0.01"),
-        "drop_height": (0.0, PALM_SURFACE_Z, False, f"world z in m, >= 0 and < the palm surface {PALM_SURFACE_Z}"),
+        "drop_height": (0.0, _PALM_Z, False, f"world z in m, >= 0 and < the palm surface {_PALM_Z}"),
     }
     #: Valid integer ranges: (low, high).
     INT_RANGES: ClassVar[dict[str, tuple[int, int]]] = {
@@ -182,15 +184,17 @@ class SpawnFrame:
         position: nominal spawn point of the centre of mass (world), for the object's unrotated body frame:
             above the palm, ``spawn_clearance`` under the lowest point.
         corners: the 8 corners (8, 3) of the visual mesh's bounding box in the body frame (about the COM).
+        palm_z: world z of the hand's palm surface the object spawns above.
     """
 
     position: tuple[float, float, float]
     corners: np.ndarray
+    palm_z: float = SHADOW.palm_surface_z
 
     def lifted_for(self, quat: np.ndarray, clearance: float) -> np.ndarray:
         """The spawn point whose bounding box, turned by ``quat``, clears the palm by ``clearance``."""
         low = float((self.corners @ quats_to_mats(quat).T)[:, 2].min())
-        return np.array([self.position[0], self.position[1], PALM_SURFACE_Z + clearance - low])
+        return np.array([self.position[0], self.position[1], self.palm_z + clearance - low])
 
 
 @dataclass(frozen=True)

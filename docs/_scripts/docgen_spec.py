@@ -58,7 +58,7 @@ def gen_action_tables(model) -> None:
     """Each actuator's joint and control range, and the facts about coupled joints."""
     import mujoco
 
-    from dexbench import hand
+    from dexbench.hands import shadow as hand
 
     lo, hi = model.actuator_ctrlrange[:, 0], model.actuator_ctrlrange[:, 1]
     arows = []

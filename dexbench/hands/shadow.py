@@ -1,4 +1,6 @@
-"""Shadow Dexterous Hand constants: model files, joint and actuator names, where the object sits.
+"""The Shadow Dexterous Hand as a :class:`~dexbench.hands.spec.HandSpec`.
+
+Its model files, joint and actuator names, and where the object sits.
 
 The hand model is the one gymnasium-robotics ships (``envs/assets/hand``); only its XML and mesh files
 are used, located without importing gymnasium-robotics (its import registers hundreds of envs).
@@ -10,11 +12,10 @@ import importlib.util
 from functools import cache
 from pathlib import Path
 
+from dexbench.hands.spec import HandSpec
+
 #: The gymnasium-robotics scene the hand is loaded from; its block object and target are removed.
 SCENE_XML = "manipulate_block.xml"
-
-#: Names the template scene uses for the object it ships (removed before ours is added).
-TEMPLATE_OBJECT_BODIES = ("object", "target")
 
 #: Hand joints in qpos order: 24 (20 actuated + 4 coupled distal joints FF/MF/RF/LF J0).
 JOINTS = (
@@ -68,15 +69,6 @@ ACTUATORS = (
     "robot0:A_THJ0",
 )
 
-#: Nominal object position above the palm (x, y) in the world frame, as in gymnasium-robotics' scene.
-OBJECT_XY = (1.0, 0.87)
-
-#: World z (m) of the palm's upper surface under the object's nominal (x, y): objects spawn above it.
-PALM_SURFACE_Z = 0.15
-
-#: Offset of the translucent goal copy from the object's nominal position (beside the hand).
-GOAL_MARKER_OFFSET = (0.15, 0.0, 0.0)
-
 
 @cache
 def assets_dir() -> Path:
@@ -91,3 +83,19 @@ def assets_dir() -> Path:
     if not (folder / SCENE_XML).is_file():
         raise FileNotFoundError(f"Shadow hand model not found at {folder / SCENE_XML}; reinstall gymnasium-robotics")
     return folder
+
+
+SHADOW = HandSpec(
+    name="shadow",
+    title="Shadow Dexterous Hand (gymnasium-robotics' model)",
+    scene_xml=SCENE_XML,
+    model_folder=assets_dir,
+    template_object_bodies=("object", "target"),
+    joints=JOINTS,
+    actuators=ACTUATORS,
+    object_xy=(1.0, 0.87),  # as in gymnasium-robotics' scene
+    palm_surface_z=0.15,
+    goal_marker_offset=(0.15, 0.0, 0.0),  # beside the hand
+)
+
+__all__ = ["ACTUATORS", "JOINTS", "SCENE_XML", "SHADOW", "assets_dir"]
