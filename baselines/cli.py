@@ -261,6 +261,13 @@ def run_train(args: argparse.Namespace) -> int:
             raise ValueError(
                 f"--budget {args.budget} trains the {budget.track} track's task, rotate; drop --task {args.task}"
             )
+        if args.easy and budget.env_kwargs:
+            raise ValueError(
+                f"--easy: budget {args.budget} has its own env settings ({budget.env_kwargs}); --easy takes the "
+                "task's easy preset on a budget without them ("
+                + ", ".join(n for n, b in BUDGETS.items() if not b.env_kwargs)
+                + ")"
+            )
         env_kwargs = easy_kwargs(args.task) if args.easy else budget.env_kwargs
         if args.backend != "cpu":
             from dexbench.backends import backend_class

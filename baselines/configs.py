@@ -269,10 +269,10 @@ _SMOKE = TrainConfig(
     device="cpu",
 )
 
-#: The Lite track's references (``dexbench.eval.protocol.TRACKS["lite"]``): its 10 objects, one episode of each
-#: per cycle, the paper's replay ratio, 3 x 256 networks; 100,000 env steps, its whole budget. The geometry-aware
-#: reference sees 16-point clouds (the original: 128): its frozen PointNet runs on every sampled transition, 2.3M
-#: of them at this replay ratio, and 16 points is what fits in the track's hour on 2 CPU cores.
+#: The Lite track's version-1 references: its 10 objects, one episode of each per cycle, the paper's replay ratio,
+#: 3 x 256 networks; 100,000 env steps, its whole budget. The state-only runs never read ``num_points`` (64 here);
+#: the geometry-aware reference's config sets 16 (``BUDGETS["lite"]``; the original: 128): its frozen PointNet ran
+#: on every sampled transition, 2.3M of them at this replay ratio, and 16 points was what fit in the hour.
 _LITE = TrainConfig(
     total_env_steps=100_000,
     rollouts_per_cycle=10,

@@ -770,3 +770,13 @@ def test_dexddpg_does_not_train_itself(trainer):
     for call in (lambda: trainer.model.learn(10), lambda: trainer.model.train(1)):
         with pytest.raises(NotImplementedError, match="CycleTrainer"):
             call()
+
+
+def test_easy_never_replaces_a_budgets_own_env_settings(tmp_path, capsys):
+    """--easy on a track budget (its own goals) is refused before any work; on a budget without them it applies."""
+    run = tmp_path / "run"
+    argv = ["train", "oracle", "--object", "cube", "--budget", "lite2", "--easy", "--run-dir", str(run)]
+    assert _train_cli(argv) == 2
+    err = capsys.readouterr().err
+    assert "--easy: budget lite2 has its own env settings" in err and "smoke" in err and len(err.splitlines()) == 1
+    assert not run.exists()
