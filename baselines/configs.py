@@ -210,6 +210,18 @@ CLEAN_CHANGES: dict[str, Any] = {
 }
 
 
+#: The original code's quirks, by name, with geometry-dex's value of each and the variants it acts on (``--clean``
+#: sets each to its :data:`CLEAN_CHANGES` value). A budget's config keeps some, all or none of them
+#: (:meth:`Budget.quirks`).
+ORIGINAL_QUIRKS: dict[str, tuple[Any, tuple[str, ...]]] = {
+    "critic_outputs": (20, ("geometry",)),
+    "encoder_bn_train": (True, ("geometry",)),
+    "clouds": ("original", ("geometry",)),
+    "original_replay": (True, ("oracle", "multitask", "geometry")),
+    "normalizer_prior": (True, ("oracle", "multitask", "geometry")),
+}
+
+
 @dataclass(frozen=True)
 class Budget:
     """A named budget: the config per variant and, for multi-task variants, which objects train.
@@ -232,6 +244,24 @@ class Budget:
     def clean(self, config: TrainConfig) -> TrainConfig:
         """``config`` without the original's quirks (``--clean``)."""
         return config.replace(**self.clean_changes)
+
+    def quirks(self, variant: str, clean: bool = False) -> tuple[str, ...]:
+        """The original's quirks (:data:`ORIGINAL_QUIRKS`) that ``variant``'s config keeps, with ``--clean`` or not."""
+        config = self.configs[variant]
+        config = self.clean(config) if clean else config
+        return tuple(
+            name
+            for name, (value, variants) in ORIGINAL_QUIRKS.items()
+            if variant in variants and getattr(config, name) == value
+        )
+
+    def recipe(self, variant: str, clean: bool = False) -> str:
+        """``the original's`` (every quirk ``variant`` has), ``clean`` (none) or ``mixed: keeps ...``, by name."""
+        kept = self.quirks(variant, clean)
+        relevant = [name for name, (_, variants) in ORIGINAL_QUIRKS.items() if variant in variants]
+        if len(kept) == len(relevant):
+            return "the original's"
+        return "clean" if not kept else "mixed: keeps " + ", ".join(kept)
 
 
 #: The original code's defaults (``arguments_ddpg.py``); the oracle budget is the paper's 3,400M / 85 = 40M.

@@ -308,3 +308,17 @@ def test_a_local_job_stops_when_its_driver_is_killed(tmp_path):
             os.killpg(proc.pid, signal.SIGKILL)
         except ProcessLookupError:
             pass
+
+
+def test_every_budget_says_which_of_the_originals_quirks_it_keeps():
+    """The quirks are named data; paper keeps all, --clean keeps none, and the others say what they are by name."""
+    from baselines.configs import BUDGETS, CLEAN_CHANGES, ORIGINAL_QUIRKS
+
+    assert set(ORIGINAL_QUIRKS) == set(CLEAN_CHANGES)
+    for name, budget in BUDGETS.items():
+        for variant in budget.configs:
+            assert budget.recipe(variant, clean=True) == "clean", (name, variant)
+            if name == "paper":
+                assert budget.recipe(variant) == "the original's", variant
+    assert BUDGETS["short"].recipe("geometry") == "mixed: keeps critic_outputs, encoder_bn_train"
+    assert BUDGETS["short"].recipe("multitask") == "clean"
