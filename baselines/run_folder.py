@@ -95,20 +95,30 @@ def read_run(run_dir: Path) -> dict[str, Any]:
     return data
 
 
-def check_resumable(run_dir: Path, stored: dict[str, Any], asked: dict[str, Any]) -> None:
-    """Refuse to resume ``stored`` (the folder's run.json) as the run ``asked``, naming the first difference."""
-    path = Path(run_dir) / RUN_FILE
-    for key in MUST_MATCH:
-        if stored[key] != asked[key]:
-            raise RunFolderError(
-                f"{path}: the run has {key} {stored[key]!r}, this command asks {asked[key]!r}; "
-                "resume with the run's settings or train into a new --run-dir"
-            )
-    old, new = stored["config"], asked["config"]
+def first_difference(
+    stored: dict[str, Any], asked: dict[str, Any], keys: tuple[str, ...] = MUST_MATCH
+) -> tuple[str, Any, Any, bool] | None:
+    """What first differs between two run records: ``(name, stored value, asked value, is a config field)``.
+
+    ``keys`` (those ``stored`` holds) first, then the config fields a resume may not change; ``None``: one run.
+    """
+    for key in keys:
+        if key in stored and stored[key] != asked[key]:
+            return key, stored[key], asked[key], False
+    old, new = stored.get("config") or {}, asked["config"]
     for name in sorted(set(old) | set(new)):
         if name not in RESUME_MAY_CHANGE and old.get(name) != new.get(name):
-            raise RunFolderError(
-                f"{path}: the run has {name}={old.get(name)!r}, this command asks "
-                f"{new.get(name)!r}; resume with the run's settings or train into a new "
-                "--run-dir"
-            )
+            return name, old.get(name), new.get(name), True
+    return None
+
+
+def check_resumable(run_dir: Path, stored: dict[str, Any], asked: dict[str, Any]) -> None:
+    """Refuse to resume ``stored`` (the folder's run.json) as the run ``asked``, naming the first difference."""
+    found = first_difference(stored, asked)
+    if found is not None:
+        name, have, want, field = found
+        have_text = f"{name}={have!r}" if field else f"{name} {have!r}"
+        raise RunFolderError(
+            f"{Path(run_dir) / RUN_FILE}: the run has {have_text}, this command asks {want!r}; resume with the "
+            "run's settings or train into a new --run-dir"
+        )

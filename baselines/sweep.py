@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from baselines.sweep_spec import EVAL_ONLY, SPEC_FORMAT, Job, Method, SweepSpec, SweepSpecError, load_spec
+from dexbench_assets.parallel import process_alive
 
 EXECUTORS = ("local", "slurm", "debug")
 #: Measured rates the dry run estimates compute from (package data of ``baselines``; ``benchmarks/sweep_rates.py``).
@@ -135,9 +136,8 @@ class SweepJob:
         self.driver_pid = driver_pid
 
     def __call__(self) -> str:  # noqa: D102
-        driver = getattr(self, "driver_pid", None)
-        if driver is not None:
-            _exit_with(driver, self.job.key)
+        if self.driver_pid is not None:
+            _exit_with(self.driver_pid, self.job.key)
         return str(run_job(self.spec, self.job, self.out))
 
     def checkpoint(self) -> Any:
@@ -151,16 +151,6 @@ class SweepJob:
 DRIVER_WATCH_S = 2.0
 
 
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
 def _exit_with(driver_pid: int, key: str) -> None:
     """End this local job's process when its sweep driver is gone (killed, even by SIGKILL).
 
@@ -171,7 +161,7 @@ def _exit_with(driver_pid: int, key: str) -> None:
     import threading
 
     def watch() -> None:
-        while _alive(driver_pid):
+        while process_alive(driver_pid):
             time.sleep(DRIVER_WATCH_S)
         print(
             f"dexbench sweep: the driver (pid {driver_pid}) is gone; job {key} stops (run the sweep again to "
@@ -215,7 +205,7 @@ def check_finished_run(spec: SweepSpec, job: Job, run_dir: Path, checkpoint: Pat
     run folder's ``run.json`` (else, when only the exported checkpoint is left, from its policy card).
     """
     from baselines.configs import BUDGETS
-    from baselines.run_folder import RESUME_MAY_CHANGE, RunFolderError, read_run
+    from baselines.run_folder import RunFolderError, first_difference, read_run
     from dexbench.eval.card import PolicyCardError, card_beside
 
     asked = json.loads(
@@ -246,20 +236,13 @@ def check_finished_run(spec: SweepSpec, job: Job, run_dir: Path, checkpoint: Pat
             }
     except (RunFolderError, PolicyCardError) as err:
         raise SweepSpecError(str(err)) from None
-    fields = [
-        (key, stored[key], asked[key]) for key in ("task", "variant", "objects", "seed", "env_kwargs") if key in stored
-    ]
-    old, new = stored.get("config") or {}, asked["config"]
-    fields += [
-        (name, old.get(name), new.get(name)) for name in sorted(set(old) | set(new)) if name not in RESUME_MAY_CHANGE
-    ]
-    for name, have, want in fields:
-        if have != want:
-            raise SweepSpecError(
-                f"{where}: a finished run of {job.key} with {name} {have!r:.120}, but the spec "
-                f"now asks {want!r:.120}; give the sweep another --out, or move the run away to "
-                "train it anew"
-            )
+    found = first_difference(stored, asked, ("task", "variant", "objects", "seed", "env_kwargs"))
+    if found is not None:
+        name, have, want, _ = found
+        raise SweepSpecError(
+            f"{where}: a finished run of {job.key} with {name} {have!r:.120}, but the spec now asks {want!r:.120}; "
+            "give the sweep another --out, or move the run away to train it anew"
+        )
 
 
 def run_jobs(

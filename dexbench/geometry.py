@@ -325,6 +325,8 @@ def prepare_geometries(names: Sequence[str], collision: CollisionMode = "coacd",
     from dexbench_assets.parallel import prepare_many
 
     check_collision_mode(collision)
+    if len(names) < 2:  # one object: its own load prepares it, as a single env does (no lookup twice per unit)
+        return 0
     params = dynamics.pipeline_params(collision)
     requests = [get_object(name).mesh_request() for name in names]
     missing = [r for r in requests if cached_asset(r, params) is None]

@@ -45,14 +45,15 @@ def _die_with_parent(parent_pid: int) -> None:
 
     def watch() -> None:
         while True:
-            if os.getppid() != ppid or not _alive(parent_pid):
+            if os.getppid() != ppid or not process_alive(parent_pid):
                 os._exit(1)
             time.sleep(WATCHDOG_PERIOD_S)
 
     threading.Thread(target=watch, name="dexbench-parent-watchdog", daemon=True).start()
 
 
-def _alive(pid: int) -> bool:
+def process_alive(pid: int) -> bool:
+    """Whether process ``pid`` exists (one of another user counts as alive)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
