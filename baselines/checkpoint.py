@@ -76,8 +76,7 @@ def _spaces(card: Any) -> tuple[spaces.Space, spaces.Space]:
 
     import dexbench  # noqa: F401  (registers the ids)
 
-    kwargs = dict(card.env_kwargs)
-    env = gym.make(card.env_id, **kwargs)
+    env = gym.make(card.env_id, **card.env.make_kwargs())
     if card.observation == "point_cloud":
         from dexbench import PointCloudObservation, PointCloudSettings
 

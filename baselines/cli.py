@@ -14,7 +14,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from baselines.configs import BUDGETS, CLOUD_KINDS, LITE_ENCODER, POINT_FEATURES, encoder_overrides
+from baselines.configs import BUDGETS, CLOUD_KINDS, LITE_ENCODER, POINT_FEATURES
+from baselines.recipe import Recipe
 from dexbench.backends import BACKENDS
 from dexbench_assets import COLLISION_MODES as COLLISIONS
 
@@ -194,12 +195,8 @@ def _add_encoder_parser(sub: Any) -> None:
     enc.set_defaults(func=run_encoder)
 
 
-def _config(args: argparse.Namespace, n_objects: int) -> Any:
-    from baselines.train import budget_config
-
-    config = budget_config(args.budget, args.variant, n_objects)
-    if args.clean:  # the budget's clean changes first: a flag below overrides them (--collision on paper --clean)
-        config = BUDGETS[args.budget].clean(config)
+def _recipe(args: argparse.Namespace, n_objects: int) -> Recipe:
+    """The flags of ``dexbench train`` as one :class:`~baselines.recipe.Recipe` (resolved once)."""
     overrides = {
         "total_env_steps": args.total_env_steps,
         "collision": args.collision,
@@ -208,15 +205,10 @@ def _config(args: argparse.Namespace, n_objects: int) -> Any:
         "num_envs": args.num_envs,
         "replay_ratio": args.replay_ratio,
         "batch_per_object": args.batch_per_object,
+        "point_features": args.point_features,
+        "original_replay": None if args.replay is None else args.replay == "original",
     }
-    config = config.replace(**{k: v for k, v in overrides.items() if v is not None})
-    if args.point_features is not None:
-        config = config.replace(point_features=args.point_features)
-    if args.replay is not None:
-        config = config.replace(original_replay=args.replay == "original")
-    if args.num_envs is not None and args.rollouts_per_cycle is None and config.rollouts_per_cycle % args.num_envs:
-        config = config.replace(rollouts_per_cycle=args.num_envs)
-    return config
+    return Recipe(args.budget, args.variant, n_objects, args.clean, args.easy, args.task, overrides)
 
 
 def _objects(args: argparse.Namespace) -> tuple[str, ...]:
@@ -233,16 +225,6 @@ def _objects(args: argparse.Namespace) -> tuple[str, ...]:
     return objects_of(BUDGETS[args.budget].multitask_objects)
 
 
-def easy_kwargs(task: str = "rotate") -> dict[str, Any]:
-    """Env kwargs of the task's ``easy`` preset (``TaskSpec.presets``); a one-line error when it has none."""
-    from dexbench.tasks import get_task
-
-    spec = get_task(task)
-    if "easy" not in spec.presets:
-        raise ValueError(f"--easy: task {spec.name!r} has no easy preset (presets: {sorted(spec.presets)})")
-    return {"config": dict(spec.presets["easy"])}
-
-
 def _fail(err: Exception) -> int:
     print(f"dexbench train: error: {err}", file=sys.stderr)
     return 2
@@ -254,21 +236,9 @@ def run_train(args: argparse.Namespace) -> int:
 
     try:
         objects = _objects(args)
-        config = _config(args, len(objects))
+        recipe = _recipe(args, len(objects))
+        config, env = recipe.config(), recipe.env()
         check_inputs(args.variant, objects, config, args.seed, args.encoder, args.task, args.finetune)
-        budget = BUDGETS[args.budget]
-        if budget.track is not None and args.task != "rotate":
-            raise ValueError(
-                f"--budget {args.budget} trains the {budget.track} track's task, rotate; drop --task {args.task}"
-            )
-        if args.easy and budget.env_kwargs:
-            raise ValueError(
-                f"--easy: budget {args.budget} has its own env settings ({budget.env_kwargs}); --easy takes the "
-                "task's easy preset on a budget without them ("
-                + ", ".join(n for n, b in BUDGETS.items() if not b.env_kwargs)
-                + ")"
-            )
-        env_kwargs = easy_kwargs(args.task) if args.easy else budget.env_kwargs
         if args.backend != "cpu":
             from dexbench.backends import backend_class
 
@@ -288,7 +258,7 @@ def run_train(args: argparse.Namespace) -> int:
             finetune=args.finetune,
             resume=args.resume,
             budget=args.budget,
-            env_kwargs=env_kwargs,
+            env=env,
             task=args.task,
             progress=not args.no_progress,
             threads=args.threads,
@@ -340,12 +310,10 @@ def run_sweep_command(args: argparse.Namespace) -> int:
 
 def run_encoder(args: argparse.Namespace) -> int:
     """``dexbench train encoder``: pre-train the PointNet (``baselines.pointnet.pretrain``)."""
-    import dataclasses
-
     import torch
 
     from baselines.cycle import resolve_device
-    from baselines.pointnet import EncoderConfig, pretrain
+    from baselines.pointnet import pretrain
     from dexbench.objects import objects_of
 
     try:
@@ -367,9 +335,7 @@ def run_encoder(args: argparse.Namespace) -> int:
         ("worker_streams", args.worker_streams),
         ("clouds", args.clouds),
     )
-    clouds = "surface" if args.clean else BUDGETS[args.budget].configs["geometry"].clouds
-    overrides = {"clouds": clouds, **encoder_overrides(args.budget), **{k: v for k, v in flags if v is not None}}
-    config = dataclasses.replace(EncoderConfig(), **overrides)
+    config = Recipe(args.budget, "geometry", clean=args.clean).encoder(**dict(flags))
     heldout = () if args.objects else objects_of("test")
     collision = args.collision or "convex_hull"  # selects the cache entry only: point sets use the visual mesh
     path, metrics = pretrain(train_objects, heldout, out, config, collision=collision, device=device)

@@ -15,9 +15,9 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
-from dexbench.eval.protocol import LITE_ENV_KWARGS
+from dexbench.env_settings import EnvSettings
+from dexbench.eval.protocol import LITE1_ENV, LITE2_ENV
 from dexbench.geometry import GOAL_POSES
-from dexbench.tasks import rotate
 
 VARIANTS = ("oracle", "multitask", "geometry")
 #: Cloud kinds of a training run (``TrainConfig.clouds``; ``baselines.clouds.make_settings``): ``surface`` (the
@@ -226,16 +226,17 @@ ORIGINAL_QUIRKS: dict[str, tuple[Any, tuple[str, ...]]] = {
 class Budget:
     """A named budget: the config per variant and, for multi-task variants, which objects train.
 
-    ``clean_changes``: what ``--clean`` changes (the original's quirks off); ``encoder``: the ``EncoderConfig``
-    fields its pre-training changes; ``encoder_objects``: the split its encoder pre-trains on (``None``: the
-    run's own training objects).
+    ``env``: the env settings its runs train on (``None``: the task's defaults), on the config's collision
+    (:func:`baselines.train.training_env`); a track's budget references the track's. ``clean_changes``: what
+    ``--clean`` changes (the original's quirks off); ``encoder``: the ``EncoderConfig`` fields its pre-training
+    changes; ``encoder_objects``: the split its encoder pre-trains on (``None``: the run's own training objects).
     """
 
     name: str
     configs: dict[str, TrainConfig] = field(default_factory=dict)
     multitask_objects: str | tuple[str, ...] = "train"
     description: str = ""
-    env_kwargs: dict[str, Any] | None = None
+    env: EnvSettings | None = None
     track: str | None = None
     clean_changes: dict[str, Any] = field(default_factory=lambda: dict(CLEAN_CHANGES))
     encoder: dict[str, Any] = field(default_factory=dict)
@@ -309,7 +310,7 @@ _LITE = TrainConfig(
     num_envs=10,
     hidden=(256, 256, 256),
     buffer_per_object=100_000,
-    collision="convex_hull",
+    collision=LITE1_ENV.collision,  # the track's, referenced
     num_points=64,
     checkpoint_every=25_000,
 )
@@ -324,11 +325,6 @@ LITE_ENCODER = {
     "balanced_classes": False,
     "scheduler_before_epoch": False,
 }
-
-
-def encoder_overrides(budget: str) -> dict[str, Any]:
-    """The ``EncoderConfig`` fields a budget's pre-training changes (``Budget.encoder``)."""
-    return dict(BUDGETS[budget].encoder)
 
 
 #: The Lite track's version-2 references (``TRACKS["lite"]``): its 10 objects, one episode of each per cycle, the
@@ -372,7 +368,7 @@ BUDGETS: dict[str, Budget] = {
         "lite",
         {"oracle": _LITE, "multitask": _LITE, "geometry": _LITE.replace(num_points=16)},
         multitask_objects="lite",
-        env_kwargs={"config": dict(LITE_ENV_KWARGS["config"])},
+        env=LITE1_ENV,
         track="lite",
         encoder=LITE_ENCODER,
         encoder_objects=None,
@@ -384,7 +380,7 @@ BUDGETS: dict[str, Budget] = {
         "lite2",
         {"oracle": _LITE2, "multitask": _LITE2, "geometry": _LITE2.replace(**_LITE2_POINTS)},
         multitask_objects="lite",
-        env_kwargs={"config": dict(rotate.EITHER_WAY)},
+        env=LITE2_ENV,
         track="lite",
         clean_changes={**CLEAN_CHANGES, "feature_norm": True},
         encoder=LITE2_ENCODER,

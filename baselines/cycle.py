@@ -29,6 +29,9 @@ from baselines.geometry_nets import POINT_FEATURE, StateCloudFeatures
 from baselines.pointnet import FEATURE_DIM
 from dexbench.registration import MAX_EPISODE_STEPS
 
+#: Called after each vector step of a collection; False stops it (an SB3 callback's ``on_step``).
+StepHook = Callable[[], bool]
+
 
 def resolve_device(name: str) -> th.device:
     """``cuda``/``cpu``, or ``auto``: CUDA when available. ``cuda`` without a GPU is a one-line error."""
@@ -119,6 +122,8 @@ class CycleTrainer:
         self._one_encoder = False  # set per learn(): see _encode_once
         self.seed = int(seed)
         self.device_episodes: Any = None  # set by collect_on_device()
+        self._collected: tuple[dict[str, np.ndarray], np.ndarray, float, float] | None = None
+        model.cycle_trainer = self  # DexDDPG.learn runs this trainer's cycles in SB3's loop
 
     def collect_on_device(self) -> None:
         """Collect on the ``warp`` backend's device (:mod:`baselines.device_collection`); needs a warp env."""
@@ -152,10 +157,15 @@ class CycleTrainer:
         with th.no_grad():
             return self.model.actor.features.pointnet(clouds["point_cloud"], clouds["goal_point_cloud"]).cpu().numpy()
 
-    def _one_pass(self) -> tuple[dict[str, np.ndarray], np.ndarray]:
-        """One episode on every sub-env: episode arrays (envs, T(+1), dim) and last-step success."""
+    def _one_pass(self, on_step: StepHook | None = None) -> tuple[dict[str, np.ndarray], np.ndarray] | None:
+        """One episode on every sub-env: episode arrays (envs, T(+1), dim) and last-step success.
+
+        ``on_step``: called after every vector step (on the device: after the pass, once per step); when it
+        returns False the pass stops, its episodes are dropped and ``None`` is returned.
+        """
         if self.device_episodes is not None:
-            return self.device_episodes.one_pass(self.seed)
+            out = self.device_episodes.one_pass(self.seed)
+            return out if on_step is None or all(on_step() for _ in range(self.horizon)) else None
         n, horizon = self.env.num_envs, self.horizon
         obs = self._obs if self._obs is not None else self.env.reset()
         out = {key: np.empty((n, *self.replay.arrays[key].shape[2:]), np.float32) for key in self.replay.keys}
@@ -171,6 +181,9 @@ class CycleTrainer:
             )
             out["actions"][:, t] = action
             obs, _, dones, infos = self.env.step(action)
+            if on_step is not None and not on_step():
+                self._obs = None  # mid-episode: the next pass starts from a reset
+                return None
             if bool(dones.any()) != (t == horizon - 1) or (t == horizon - 1 and not dones.all()):
                 raise RuntimeError(f"episodes must all last {horizon} steps (the time limit); one ended at step {t}")
         last = [info["terminal_observation"] for info in infos]
@@ -183,12 +196,18 @@ class CycleTrainer:
         self._obs = obs
         return out, np.array([bool(info["is_success"]) for info in infos])
 
-    def collect(self) -> tuple[dict[str, np.ndarray], np.ndarray, float]:
-        """A cycle's episodes, their object indices, and the last-step success rate."""
+    def collect(self, on_step: StepHook | None = None) -> tuple[dict[str, np.ndarray], np.ndarray, float] | None:
+        """A cycle's episodes, their object indices, and the last-step success rate.
+
+        ``None`` when ``on_step`` stopped it (see :meth:`_one_pass`).
+        """
         self.model.policy.set_training_mode(False)
         parts, successes = [], []
         for _ in range(self.passes):
-            episodes, success = self._one_pass()
+            one = self._one_pass(on_step)
+            if one is None:
+                return None
+            episodes, success = one
             parts.append(episodes)
             successes.append(success)
         episodes = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
@@ -324,13 +343,29 @@ class CycleTrainer:
         for features in self.model.policy.feature_modules():
             features.set_feature_stats(mean, std)
 
-    def cycle(self) -> CycleStats:
-        """Collect, store, normalise, learn; the point branch's health after the update (geometry runs)."""
+    def collect_cycle(self, on_step: StepHook | None = None) -> bool:
+        """A cycle's first half: collect, store, normalise (False: ``on_step`` stopped it, nothing stored)."""
         start = time.perf_counter()
-        episodes, objects, success = self.collect()
+        collected = self.collect(on_step)
+        if collected is None:
+            return False
+        episodes, objects, success = collected
         self.replay.store(objects, episodes)
         self.update_normalizer(episodes)
         self.update_feature_stats(episodes)
+        self._collected = (episodes, objects, success, time.perf_counter() - start)
+        return True
+
+    def cycle(self) -> CycleStats:
+        """Collect, store, normalise, learn; the point branch's health after the update (geometry runs)."""
+        self.collect_cycle()
+        return self.learn_cycle()
+
+    def learn_cycle(self) -> CycleStats:
+        """A cycle's second half (after :meth:`collect_cycle`): the updates, the counters, the branch's health."""
+        if self._collected is None:
+            raise RuntimeError("learn_cycle() needs a cycle collected first (collect_cycle())")
+        (episodes, objects, success, collect_s), self._collected = self._collected, None
         collected = time.perf_counter()
         actor_loss, critic_loss = self.learn()
         self.env_steps += self.steps_per_cycle
@@ -347,7 +382,7 @@ class CycleTrainer:
             success,
             actor_loss,
             critic_loss,
-            collected - start,
+            collect_s,
             time.perf_counter() - collected,
             health,
         )

@@ -17,6 +17,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+from dexbench.env_settings import EnvSettings
 from dexbench_assets.fsio import atomic_write_json
 
 #: The run-folder format this module reads and writes.
@@ -44,10 +45,13 @@ def run_meta(
     config: dict[str, Any],
     encoder: str | None,
     finetune: bool,
-    env_kwargs: dict[str, Any],
+    env: EnvSettings,
     backend: str = "cpu",
 ) -> dict[str, Any]:
-    """The content of ``run.json`` for a new run (``backend`` recorded when it is not ``cpu``)."""
+    """The content of ``run.json`` for a new run (``backend`` recorded when it is not ``cpu``).
+
+    Its ``env_kwargs`` are the env settings but the collision, which the config records.
+    """
     return {
         "format": RUN_FORMAT,
         "task": task,
@@ -58,9 +62,14 @@ def run_meta(
         "config": config,
         "encoder": encoder,
         "finetune": bool(finetune),
-        "env_kwargs": env_kwargs,
+        "env_kwargs": run_env_kwargs(env),
         **({"backend": backend} if backend != "cpu" else {}),
     }
+
+
+def run_env_kwargs(env: EnvSettings) -> dict[str, Any]:
+    """A run record's ``env_kwargs``: the training env settings but the collision (the record's config has it)."""
+    return {k: v for k, v in env.to_json().items() if k != "collision"}
 
 
 def write_run(run_dir: Path, meta: dict[str, Any]) -> Path:

@@ -1,19 +1,28 @@
-"""The trained model as a container: SB3 ``DDPG``'s networks and optimisers plus a running normaliser.
+"""The baselines' SB3 algorithm: ``DDPG``'s networks and optimisers, a running normaliser and the original's cycle.
 
 :class:`DexDDPG` holds the actor, the critic, their targets and optimisers (SB3's ``DDPG``, no fork), the
 :class:`RunningNormalizer` of observations and goals, ``save``/``load`` (the normaliser travels in the zip) and
-``predict`` (normalise, then act). It does not train: :class:`baselines.cycle.CycleTrainer` owns collection,
-exploration, the losses, the update order and the target updates, and ``dexbench train`` runs it.
+``predict`` (normalise, then act). It trains in SB3's own loop: ``learn(total_timesteps, callback=...)`` runs
+SB3's ``OffPolicyAlgorithm.learn``, whose ``collect_rollouts`` is a cycle's collection (every sub-env one whole
+episode per pass, into the per-object episode buffers) and whose ``train`` is the cycle's updates and target
+step, as the attached :class:`baselines.cycle.CycleTrainer` defines them (it attaches itself when made). SB3's
+callbacks see every vector step (``on_step``: ``CheckpointCallback``, ``ProgressBarCallback``, ``EvalCallback``,
+``StopTraining...``) and its logger gets each cycle's losses, timings and branch health.
+
+A second algorithm plugs in the same way: an SB3 algorithm whose ``collect_rollouts`` and ``train`` run its
+trainer's halves of a cycle (``collect_cycle`` / ``learn_cycle``), and a trainer that makes them.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from typing import Any
 
 import numpy as np
 import torch as th
 from stable_baselines3 import DDPG
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.type_aliases import MaybeCallback, RolloutReturn
 from stable_baselines3.common.utils import polyak_update
 
 #: Observation keys that are normalised (point clouds are normalised spatially by their wrapper instead).
@@ -125,6 +134,7 @@ class DexDDPG(DDPG):
         #: The point feature's running statistics (``TrainConfig.feature_norm``; the networks hold their mean and
         #: std as buffers, this keeps the sums a resumed run continues from).
         self.feature_normalizer: RunningNormalizer | None = None
+        self._on_cycle: Callable[[Any], None] | None = None
         super().__init__(*args, **kwargs)
 
     def predict(self, observation, state=None, episode_start=None, deterministic=False):
@@ -133,13 +143,74 @@ class DexDDPG(DDPG):
             observation = self.normalizer.normalize(observation)
         return super().predict(observation, state, episode_start, deterministic)
 
-    def learn(self, *args: Any, **kwargs: Any) -> DexDDPG:
-        """Not here: SB3's loop would train another algorithm. Train with :class:`baselines.cycle.CycleTrainer`."""
-        raise NotImplementedError(_NOT_A_TRAINER)
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "cycle_trainer", "_on_cycle"]
 
-    def train(self, *args: Any, **kwargs: Any) -> None:
-        """Not here (see :meth:`learn`)."""
-        raise NotImplementedError(_NOT_A_TRAINER)
+    def _trainer(self) -> Any:
+        trainer = getattr(self, "cycle_trainer", None)
+        if trainer is None:
+            raise RuntimeError(_NO_TRAINER)
+        return trainer
+
+    def learn(  # type: ignore[override]
+        self,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int = 1,
+        tb_log_name: str = "DexDDPG",
+        progress_bar: bool = False,
+        on_cycle: Callable[[Any], None] | None = None,
+    ) -> DexDDPG:
+        """Train ``total_timesteps`` more env steps in SB3's loop (the last cycle completes).
+
+        The counts continue from the trainer's (a resumed run goes on). ``on_cycle(stats)``: called with each
+        cycle's :class:`~baselines.cycle.CycleStats` after its updates (``dexbench train`` writes its run folder
+        there). Training is the same, bit for bit, as :meth:`CycleTrainer.run` to the same step count.
+        """
+        trainer = self._trainer()
+        self.num_timesteps = trainer.env_steps
+        self.learning_starts, self.gradient_steps = 0, -1  # every cycle's collection is followed by its updates
+        if self._last_obs is None:
+            self._last_obs = {}  # the trainer holds the envs' state: SB3 must not reset them
+        self._on_cycle = on_cycle
+        try:
+            return super().learn(
+                total_timesteps,
+                callback,
+                log_interval,
+                tb_log_name,
+                reset_num_timesteps=False,
+                progress_bar=progress_bar,
+            )
+        finally:
+            self._on_cycle = None
+
+    def collect_rollouts(  # type: ignore[override]
+        self, env: Any, callback: BaseCallback, train_freq: Any, replay_buffer: Any, *args: Any, **kwargs: Any
+    ) -> RolloutReturn:
+        """One cycle's collection (:meth:`CycleTrainer.collect_cycle`); the callbacks see every vector step."""
+        trainer = self._trainer()
+        callback.on_rollout_start()
+
+        def on_step() -> bool:
+            self.num_timesteps += env.num_envs
+            callback.update_locals({"env": env, "trainer": trainer})
+            return bool(callback.on_step())
+
+        keep = trainer.collect_cycle(on_step)
+        callback.on_rollout_end()
+        return RolloutReturn(trainer.steps_per_cycle, trainer.config.rollouts_per_cycle, keep)
+
+    def train(self, gradient_steps: int, batch_size: int = 0) -> None:
+        """One cycle's updates and target step (:meth:`CycleTrainer.learn_cycle`), logged to SB3's logger."""
+        stats = self._trainer().learn_cycle()
+        self.num_timesteps = stats.env_steps
+        record_cycle(self.logger, {**stats.__dict__})
+        for key, value in (stats.health or {}).items():
+            self.logger.record(f"health/{key}", float(value))
+        if self._on_cycle is not None:
+            self._on_cycle(stats)
+        self.logger.dump(step=stats.env_steps)
 
     def update_targets(self) -> None:
         """One polyak step of the target networks towards the online ones (``tau = 1 - polyak``)."""
@@ -149,6 +220,25 @@ class DexDDPG(DDPG):
         polyak_update(self.actor_batch_norm_stats, self.actor_batch_norm_stats_target, 1.0)
 
 
-_NOT_A_TRAINER = (
-    "DexDDPG holds the networks and the normaliser; train with baselines.cycle.CycleTrainer (`dexbench train`)"
+#: SB3 logger keys of a cycle's figures (the ``progress.csv`` columns; ``train/`` and ``time/`` as SB3 logs them).
+SB3_KEYS = {
+    "success_rate": "rollout/success_rate",
+    "actor_loss": "train/actor_loss",
+    "critic_loss": "train/critic_loss",
+    "collect_s": "time/collect_s",
+    "update_s": "time/update_s",
+    "cycle": "time/cycles",
+    "env_steps": "time/total_timesteps",
+}
+
+
+def record_cycle(logger: Any, row: dict[str, Any]) -> None:
+    """Record one cycle's figures (a ``CycleStats`` or a ``progress.csv`` row) under :data:`SB3_KEYS`."""
+    for column, key in SB3_KEYS.items():
+        logger.record(key, float(row[column]))
+
+
+_NO_TRAINER = (
+    "DexDDPG.learn runs a baselines.cycle.CycleTrainer's cycles: make one for this model first "
+    "(baselines.train.train does; CycleTrainer(model, env, objects, config, reward_fn) attaches itself)"
 )

@@ -59,7 +59,6 @@ def run_job(spec: SweepSpec, job: Job, out: Path, log: Callable[[str], None] = p
 def _train(spec: SweepSpec, job: Job, out: Path, run_dir: Path, log: Callable[[str], None]) -> Path:
     import torch
 
-    from baselines.configs import BUDGETS
     from baselines.train import train
 
     threads = int(spec.resources.get("cpus_per_job", 1))
@@ -76,7 +75,7 @@ def _train(spec: SweepSpec, job: Job, out: Path, run_dir: Path, log: Callable[[s
         encoder=encoder,
         resume=True,
         budget=spec.budget,
-        env_kwargs=BUDGETS[spec.budget].env_kwargs,
+        env=spec.recipe(job).env(),
         task=spec.task,
         progress=False,
         threads=threads,
@@ -91,13 +90,7 @@ def encoder_dir(out: Path, job: Job) -> Path:
 
 def encoder_config(spec: SweepSpec, job: Job) -> Any:
     """The job's ``EncoderConfig``: the budget's pre-training, the job's seed and its clouds (kind and points)."""
-    from baselines.configs import encoder_overrides
-    from baselines.pointnet import EncoderConfig
-
-    config = spec.config(job)
-    return EncoderConfig(
-        **{**encoder_overrides(spec.budget), "seed": job.seed, "num_points": config.num_points, "clouds": config.clouds}
-    )
+    return spec.recipe(job).encoder(seed=job.seed)
 
 
 def pretrain_encoder(spec: SweepSpec, job: Job, out: Path, log: Callable[[str], None] = print) -> Path:
@@ -204,8 +197,7 @@ def check_finished_run(spec: SweepSpec, job: Job, run_dir: Path, checkpoint: Pat
     variant, the objects themselves, seed, env settings and every config field a resume may not change, from the
     run folder's ``run.json`` (else, when only the exported checkpoint is left, from its policy card).
     """
-    from baselines.configs import BUDGETS
-    from baselines.run_folder import RunFolderError, first_difference, read_run
+    from baselines.run_folder import RunFolderError, first_difference, read_run, run_env_kwargs
     from dexbench.eval.card import PolicyCardError, card_beside
 
     asked = json.loads(
@@ -215,7 +207,7 @@ def check_finished_run(spec: SweepSpec, job: Job, run_dir: Path, checkpoint: Pat
                 "variant": job.method.variant,
                 "objects": list(job.objects),
                 "seed": job.seed,
-                "env_kwargs": dict(BUDGETS[spec.budget].env_kwargs or {}),
+                "env_kwargs": run_env_kwargs(spec.recipe(job).env()),
                 "config": spec.config(job).to_dict(),
             }
         )

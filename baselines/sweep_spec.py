@@ -146,20 +146,20 @@ class SweepSpec:
 
     def config(self, job: Job) -> Any:
         """The job's :class:`~baselines.configs.TrainConfig` (the budget's, sized to its objects)."""
-        from baselines.configs import BUDGETS
-        from baselines.train import budget_config
+        return self.recipe(job).config()
 
-        n = None if job.method.variant == "oracle" else len(job.objects)
-        config = budget_config(self.budget, job.method.variant, n)
-        if job.method.clean:
-            config = BUDGETS[self.budget].clean(config)
-        if job.method.point_features is not None:
-            config = config.replace(point_features=job.method.point_features)
-        if self.total_env_steps is not None:
-            config = config.replace(total_env_steps=self.total_env_steps)
-        if self.checkpoint_every is not None:
-            config = config.replace(checkpoint_every=self.checkpoint_every)
-        return config
+    def recipe(self, job: Job) -> Any:
+        """The job's :class:`~baselines.recipe.Recipe`: the budget, the method's deviations, the spec's steps."""
+        from baselines.recipe import Recipe
+
+        overrides = {
+            "point_features": job.method.point_features,
+            "total_env_steps": self.total_env_steps,
+            "checkpoint_every": self.checkpoint_every,
+        }
+        return Recipe(
+            self.budget, job.method.variant, len(job.objects), job.method.clean, task=self.task, overrides=overrides
+        )
 
     def checkpoints(self, out: Path) -> Path:
         """Where the runs' policy-only checkpoints go: ``checkpoints_dir``, else ``<out>/checkpoints``."""

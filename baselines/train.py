@@ -21,6 +21,7 @@ import dexbench
 from baselines.configs import BUDGETS, VARIANTS, TrainConfig
 from dexbench.backends import backend_class
 from dexbench.checks import is_int
+from dexbench.env_settings import EnvSettings
 from dexbench_assets.fsio import atomic_write_json, atomic_write_text
 
 LOG_FIELDS = ("cycle", "env_steps", "success_rate", "actor_loss", "critic_loss", "collect_s", "update_s")
@@ -51,22 +52,27 @@ def make_vec_env(
     config: TrainConfig,
     seed: int,
     cloud: Any = None,
-    env_kwargs: dict[str, Any] | None = None,
+    env: EnvSettings | None = None,
     task: str = "rotate",
     backend: str = "cpu",
+    max_episode_steps: int | None = None,
 ):
     """SB3 ``VecEnv`` over the batched vector env of ``task``: ``num_envs`` sub-envs, each object its own.
 
     ``dexbench.make_sb3_vec_env(..., vectorization="batched")``: one process, MuJoCo's batched stepping on a
     thread pool, autoreset in the ending step; the geometry variant adds the batched point-cloud wrapper with the
-    run's ``cloud`` settings. ``env_kwargs``: ``config`` (e.g. a preset), ``max_episode_steps``. ``backend``:
-    the vector env's simulation backend (``cpu``, or ``warp`` with the ``warp`` extra).
+    run's ``cloud`` settings. ``env``: the budget's env settings (:func:`training_env`: on the config's
+    collision); ``max_episode_steps``: the episode length (the task's by default). ``backend``: the vector env's
+    simulation backend (``cpu``, or ``warp`` with the ``warp`` extra).
     """
     from functools import partial
 
     from dexbench.vector.point_cloud import BatchedPointCloudObservation
 
-    kwargs = {"max_episode_steps": episode_steps(env_kwargs, task), **(env_kwargs or {})}
+    kwargs = {
+        **training_env(config, task, env).make_kwargs(),
+        "max_episode_steps": episode_steps(task, max_episode_steps),
+    }
     shared = config.clouds == "original"  # the original's envs of one object drew the same points
     wrappers = (
         (partial(BatchedPointCloudObservation, settings=cloud, shared_object_draws=shared),)
@@ -82,7 +88,6 @@ def make_vec_env(
         wrappers=wrappers,
         seed=seed,
         task=task,
-        collision=config.collision,
         **kwargs,
     )
 
@@ -179,21 +184,24 @@ def load_encoder_into(model: Any, checkpoint: str | Path, cloud: Any = None) -> 
         net.load_state_dict(encoder.state_dict())
 
 
-def episode_steps(env_kwargs: dict[str, Any] | None, task: str = "rotate") -> int:
-    """Episode length of the training envs: their ``max_episode_steps`` (by default the task's, 100)."""
+def training_env(config: TrainConfig, task: str = "rotate", env: EnvSettings | None = None) -> EnvSettings:
+    """The training envs' settings: the budget's ``env`` (else the task's defaults) on ``config.collision``.
+
+    The one place a recipe's collision meets the env settings (the card, the run record and every env take it).
+    """
+    return (env or EnvSettings(task=task)).replace(task=task, collision=config.collision)
+
+
+def episode_steps(task: str = "rotate", max_episode_steps: int | None = None) -> int:
+    """Episode length of the training envs: ``max_episode_steps``, by default the task's (100)."""
     from dexbench.tasks import get_task
 
-    return int((env_kwargs or {}).get("max_episode_steps", get_task(task).max_episode_steps))
+    return int(get_task(task).max_episode_steps if max_episode_steps is None else max_episode_steps)
 
 
-def reward_function(
-    objects: Sequence[str], collision: str, env_kwargs: dict[str, Any] | None = None, task: str = "rotate"
-) -> Callable:
+def reward_function(objects: Sequence[str], env: EnvSettings) -> Callable:
     """The env's batched ``compute_reward(achieved_goal, desired_goal)`` (one in-process env, for HER)."""
-    import gymnasium as gym
-
-    kwargs = {k: v for k, v in (env_kwargs or {}).items() if k != "max_episode_steps"}
-    probe = gym.make(dexbench.env_id(objects[0], task=task), collision=collision, **kwargs).unwrapped
+    probe = env.make(objects[0]).unwrapped
     return lambda achieved, desired: probe.compute_reward(achieved, desired, None)
 
 
@@ -270,6 +278,8 @@ def _checkpoint(run_dir: Path, trainer: Any) -> None:
     """
     ckpt = run_dir / "checkpoints"
     ckpt.mkdir(parents=True, exist_ok=True)
+    for stale in ckpt.glob(".*.tmp"):  # a killed run's half-written file (the run folder's lock is ours)
+        stale.unlink(missing_ok=True)
     old = _checkpoint_files(ckpt)
     files = {"model": f"latest-{trainer.cycles}.zip", "replay": f"replay-{trainer.cycles}.npz"}
     trainer.model.save(ckpt / files["model"])
@@ -369,8 +379,7 @@ def write_card(
     env_steps: int,
     cloud: Any,
     hyperparameters: dict[str, Any],
-    env_kwargs: dict[str, Any] | None = None,
-    task: str = "rotate",
+    env: EnvSettings,
 ) -> Path:
     """The policy card (``dexbench.eval.card.PolicyCard``) beside ``model.zip``: how ``dexbench eval`` loads it.
 
@@ -386,9 +395,9 @@ def write_card(
         loader="dexddpg",
         observation=observation,
         point_cloud=cloud.to_dict() if observes_clouds(variant, config) else None,
-        task=task,
-        env_id=dexbench.env_id(objects[0], task=task),
-        env_kwargs={"collision": config.collision, **(env_kwargs or {})},
+        task=env.task,
+        env_id=env.env_id(objects[0]),
+        env_kwargs=env.to_json(),
         training={"objects": list(objects), "env_steps": int(env_steps), "seed": int(seed), "variant": variant},
         hyperparameters=hyperparameters,
     )
@@ -423,12 +432,13 @@ def train(
     finetune: bool = False,
     resume: bool = False,
     budget: str | None = None,
-    env_kwargs: dict[str, Any] | None = None,
+    env: EnvSettings | None = None,
     task: str = "rotate",
     log: Callable[[str], None] = print,
     progress: bool = True,
     threads: int = 1,
     backend: str = "cpu",
+    callback: Any = None,
 ) -> Path:
     """Train ``variant`` on ``objects`` of ``task`` with the cycle scheme; returns ``run_dir/model.zip``.
 
@@ -437,6 +447,8 @@ def train(
     (:mod:`baselines.device_collection`: actor, noise, controls and the geometry variant's clouds there, the
     episode to the host once at its end). Evaluation runs on ``cpu`` either way. One training per run folder at a
     time: a second one (a re-run while a killed sweep's job still trains there, say) fails at once, saying so.
+    ``env``: the budget's env settings (:func:`training_env`). ``callback``: SB3 callback(s) of the training
+    loop (``DexDDPG.learn``: ``CheckpointCallback``, ``EvalCallback``, ...), beside the run folder's own logging.
     """
     import filelock
 
@@ -450,12 +462,12 @@ def train(
         finetune=finetune,
         resume=resume,
         budget=budget,
-        env_kwargs=env_kwargs,
-        task=task,
+        env=training_env(config, task, env),
         log=log,
         progress=progress,
         threads=threads,
         backend=backend,
+        callback=callback,
     )
     try:
         with path_lock(Path(run_dir)):
@@ -478,12 +490,12 @@ def _train_run(
     finetune: bool,
     resume: bool,
     budget: str | None,
-    env_kwargs: dict[str, Any] | None,
-    task: str,
+    env: EnvSettings,
     log: Callable[[str], None],
     progress: bool,
     threads: int,
     backend: str,
+    callback: Any,
 ) -> Path:
     """:func:`train`, holding the run folder's lock."""
     import torch
@@ -492,7 +504,7 @@ def _train_run(
     from baselines.cycle import CycleTrainer, resolve_device
     from baselines.run_folder import run_meta, write_run
 
-    run_dir = Path(run_dir)
+    run_dir, task = Path(run_dir), env.task
     check_inputs(variant, objects, config, seed, encoder, task, finetune)
     meta = run_meta(
         task=task,
@@ -503,7 +515,7 @@ def _train_run(
         config=config.to_dict(),
         encoder=str(encoder) if encoder else None,
         finetune=finetune,
-        env_kwargs=env_kwargs or {},
+        env=env,
         backend=backend,
     )
     stored = _stored_run(run_dir, resume, json.loads(json.dumps(meta)), log)
@@ -511,15 +523,15 @@ def _train_run(
     if device.type == "cpu":
         torch.set_num_threads(threads)
     cloud = run_settings(config)
-    env = make_vec_env(variant, objects, config, seed, cloud, env_kwargs, task, backend)
+    venv = make_vec_env(variant, objects, config, seed, cloud, env, task, backend)
     try:
-        model = make_model(variant, env, config, seed, finetune, cloud, device=str(device))
+        model = make_model(variant, venv, config, seed, finetune, cloud, device=str(device))
         if encoder is not None:
             load_encoder_into(model, encoder, cloud)
         poser = CloudPoser(objects, cloud, config.collision, device) if observes_clouds(variant, config) else None
-        reward = reward_function(objects, config.collision, env_kwargs, task)
+        reward = reward_function(objects, env)
         trainer = CycleTrainer(
-            model, env, objects, config, reward, seed=seed, poser=poser, horizon=episode_steps(env_kwargs, task)
+            model, venv, objects, config, reward, seed=seed, poser=poser, horizon=episode_steps(task)
         )
         if backend_class(backend).supports_device_steps:  # collect whole passes on the worlds' device
             if config.point_features == "cached":
@@ -528,7 +540,7 @@ def _train_run(
         resumed = stored is not None and _resume(run_dir, trainer, log)
         run_dir.mkdir(parents=True, exist_ok=True)
         write_run(run_dir, stored if resumed else meta)
-        _loop(run_dir, trainer, config, variant, fresh_log=not resumed, progress=progress)
+        _loop(run_dir, trainer, config, variant, fresh_log=not resumed, progress=progress, callback=callback)
         final = run_dir / "model.zip"
         model.save(final)
         write_card(
@@ -540,30 +552,18 @@ def _train_run(
             trainer.env_steps,
             cloud,
             {k: meta[k] for k in ("budget", "config", "finetune")},
-            env_kwargs,
-            task,
+            env,
         )
         from baselines.checkpoint import export_policy
 
         export_policy(final, run_dir / POLICY_DIR)  # weights only: dexbench eval loads it without trusting code
     finally:
-        env.close()
+        venv.close()
     return final
 
 
 #: The run folder's weights-only policy checkpoint (actor, normaliser and card; ``baselines.checkpoint``).
 POLICY_DIR = "policy"
-
-#: SB3 logger keys of the ``progress.csv`` columns (``train/`` and ``time/``, as SB3's own algorithms log them).
-SB3_KEYS = {
-    "success_rate": "rollout/success_rate",
-    "actor_loss": "train/actor_loss",
-    "critic_loss": "train/critic_loss",
-    "collect_s": "time/collect_s",
-    "update_s": "time/update_s",
-    "cycle": "time/cycles",
-    "env_steps": "time/total_timesteps",
-}
 
 
 def sb3_logger(run_dir: Path) -> Any:
@@ -576,8 +576,8 @@ def sb3_logger(run_dir: Path) -> Any:
     return configure(str(run_dir / "logs"), formats)
 
 
-def _log_health(path: Path, stats: Any, logger: Any) -> None:
-    """A ``health.csv`` row (cycle, env steps, the figures) and the SB3 logger's ``health/`` keys."""
+def _log_health(path: Path, stats: Any) -> None:
+    """A ``health.csv`` row: cycle, env steps, the figures (the SB3 logger gets them as ``health/`` keys)."""
     row = {"cycle": stats.cycle, "env_steps": stats.env_steps, **stats.health}
     fresh = not path.is_file()
     with path.open("a", newline="") as f:
@@ -585,20 +585,28 @@ def _log_health(path: Path, stats: Any, logger: Any) -> None:
         if fresh:
             writer.writeheader()
         writer.writerow(row)
-    for key, value in stats.health.items():
-        logger.record(f"health/{key}", float(value))
 
 
 def _record(logger: Any, row: dict[str, Any]) -> None:
-    for column, key in SB3_KEYS.items():
-        logger.record(key, float(row[column]))
+    from baselines.sb3_ext import record_cycle
+
+    record_cycle(logger, row)
     logger.dump(step=int(row["env_steps"]))
 
 
-def _loop(run_dir: Path, trainer: Any, config: TrainConfig, variant: str, fresh_log: bool, progress: bool) -> None:
-    """Cycles to the budget with the progress bar, ``progress.csv`` rows, SB3's logger and periodic checkpoints.
+def _loop(
+    run_dir: Path,
+    trainer: Any,
+    config: TrainConfig,
+    variant: str,
+    fresh_log: bool,
+    progress: bool,
+    callback: Any = None,
+) -> None:
+    """Cycles to the budget in SB3's loop with the bar, ``progress.csv`` rows, SB3's logger and checkpoints.
 
-    The SB3 logger (``logs/``) mirrors ``progress.csv``: a resumed run writes the kept rows into it again first.
+    ``DexDDPG.learn`` runs the cycles, with SB3 ``callback`` (if any) on every vector step. The SB3 logger
+    (``logs/``) mirrors ``progress.csv``: a resumed run writes the kept rows into it again first.
     """
     bar = _Progress(config.total_env_steps, trainer.env_steps, variant, progress)
     state = {"fresh": fresh_log, "next_ckpt": trainer.env_steps + (config.checkpoint_every or config.total_env_steps)}
@@ -611,16 +619,16 @@ def _loop(run_dir: Path, trainer: Any, config: TrainConfig, variant: str, fresh_
     def on_cycle(stats: Any) -> None:
         _log_row(run_dir / "progress.csv", stats, state["fresh"])
         if stats.health is not None:  # the point branch's health (baselines.branch_health)
-            _log_health(run_dir / "health.csv", stats, logger)
-        _record(logger, dataclasses.asdict(stats))
+            _log_health(run_dir / "health.csv", stats)
         state["fresh"] = False
         bar.update(stats, trainer.steps_per_cycle)
         if trainer.env_steps >= state["next_ckpt"] or trainer.env_steps >= config.total_env_steps:
             _checkpoint(run_dir, trainer)
             state["next_ckpt"] = trainer.env_steps + (config.checkpoint_every or config.total_env_steps)
 
+    trainer.model.set_logger(logger)
     try:
-        trainer.run(config.total_env_steps, on_cycle)
+        trainer.model.learn(config.total_env_steps - trainer.env_steps, callback=callback, on_cycle=on_cycle)
     finally:
         bar.close()
         logger.close()

@@ -46,7 +46,7 @@ def point_cloud_checkpoints() -> list[Path]:
 
 
 def _env(name: str, card: PolicyCard) -> PointCloudObservation:
-    env = gym.make(dexbench.env_id(name), **dict(card.env_kwargs))
+    env = card.env.make(name)
     return PointCloudObservation(env, PointCloudSettings.from_dict(card.point_cloud))
 
 
@@ -82,7 +82,7 @@ def checkpoint_health(folder: Path, objects: tuple[str, ...], episodes: int) -> 
 
     card = PolicyCard.read(folder / CARD_FILE)
     settings = PointCloudSettings.from_dict(card.point_cloud)
-    poser = CloudPoser(objects, settings, card.env_kwargs["collision"], th.device("cpu"))
+    poser = CloudPoser(objects, settings, card.collision, th.device("cpu"))
     generator = th.Generator()
     generator.manual_seed(0)
     per_object, rows, names = {}, [], []

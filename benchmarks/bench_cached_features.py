@@ -26,8 +26,9 @@ import torch as th
 from baselines.clouds import CloudPoser, run_settings
 from baselines.configs import BUDGETS
 from baselines.cycle import CycleTrainer
-from baselines.train import make_model, make_vec_env, reward_function
+from baselines.train import make_model, make_vec_env, reward_function, training_env
 from benchmarks import envelope
+from dexbench.env_settings import EnvSettings
 from dexbench.objects import LITE_TRAIN_OBJECTS
 
 WAYS = {
@@ -37,7 +38,7 @@ WAYS = {
 }
 
 
-def make_trainer(way: str, objects: list[str], batch: int, env_kwargs: dict) -> CycleTrainer:
+def make_trainer(way: str, objects: list[str], batch: int, env: EnvSettings) -> CycleTrainer:
     """A Lite v2 geometry trainer of ``way`` whose buffers hold one collected cycle."""
     th.manual_seed(0)
     budget = BUDGETS["lite2"]
@@ -47,14 +48,14 @@ def make_trainer(way: str, objects: list[str], batch: int, env_kwargs: dict) -> 
     config = base.replace(num_envs=len(objects), rollouts_per_cycle=len(objects), batch_per_object=batch, **WAYS[way])
     cloud = run_settings(config)
     clouds = config.point_features != "constant"
-    env = make_vec_env("geometry", objects, config, seed=0, cloud=cloud, env_kwargs=env_kwargs)
-    model = make_model("geometry", env, config, seed=0, cloud=cloud)
+    venv = make_vec_env("geometry", objects, config, seed=0, cloud=cloud, env=env)
+    model = make_model("geometry", venv, config, seed=0, cloud=cloud)
     nets = model.policy.pointnets()
     for net in nets[1:]:
         net.load_state_dict(nets[0].state_dict())
     poser = CloudPoser(objects, cloud, config.collision, model.device) if clouds else None
-    reward = reward_function(objects, config.collision, env_kwargs)
-    trainer = CycleTrainer(model, env, objects, config, reward, 0, poser)
+    reward = reward_function(objects, training_env(config, env=env))
+    trainer = CycleTrainer(model, venv, objects, config, reward, 0, poser)
     episodes, rows, _ = trainer.collect()
     trainer.replay.store(rows, episodes)
     trainer.update_normalizer(episodes)
@@ -77,8 +78,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--updates, --batch and --threads must be >= 1")
     envelope.mark_start()
     th.set_num_threads(args.threads)
-    env_kwargs = dict(BUDGETS["lite2"].env_kwargs)
-    trainers = {way: make_trainer(way, list(args.objects), args.batch, env_kwargs) for way in WAYS}
+    trainers = {way: make_trainer(way, list(args.objects), args.batch, BUDGETS["lite2"].env) for way in WAYS}
     for trainer in trainers.values():
         trainer.update()  # warm-up
     seconds = dict.fromkeys(WAYS, 0.0)

@@ -23,7 +23,7 @@ import torch as th
 from baselines.clouds import CloudPoser, make_settings
 from baselines.configs import BUDGETS
 from baselines.cycle import CycleTrainer
-from baselines.train import make_model, make_vec_env, reward_function
+from baselines.train import make_model, make_vec_env, reward_function, training_env
 from benchmarks import envelope
 
 
@@ -45,7 +45,7 @@ def make_trainer(objects: list[str], batch: int, threads: int) -> CycleTrainer:
     for net in nets[1:]:
         net.load_state_dict(nets[0].state_dict())
     poser = CloudPoser(objects, cloud, config.collision, model.device)
-    trainer = CycleTrainer(model, env, objects, config, reward_function(objects, config.collision), 0, poser)
+    trainer = CycleTrainer(model, env, objects, config, reward_function(objects, training_env(config)), 0, poser)
     episodes, rows, _ = trainer.collect()
     trainer.replay.store(rows, episodes)
     trainer.update_normalizer(episodes)

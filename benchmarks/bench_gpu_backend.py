@@ -94,18 +94,19 @@ def _collect_rate(n: int, episode: int, settle: int | None, collision: str, devi
     from baselines.cycle import CycleTrainer
     from baselines.train import make_model, make_vec_env, reward_function
     from dexbench.backends.warp import warp_options
+    from dexbench.env_settings import EnvSettings
     from dexbench.objects import objects_of
 
     objects = list(objects_of("train"))[: min(64, n)]
     config = BUDGETS["paper"].configs["multitask"].replace(num_envs=n, rollouts_per_cycle=n, collision=collision)
-    kwargs = {"max_episode_steps": episode, "config": {} if settle is None else {"settle_steps": settle}}
+    env_settings = EnvSettings(collision=collision, config={} if settle is None else {"settle_steps": settle})
     torch_device = "cuda" if th.cuda.is_available() and (device or "cuda").startswith("cuda") else "cpu"
     with warp_options(device=device, objects=objects):
-        env = make_vec_env("multitask", objects, config, 0, env_kwargs=kwargs, backend="warp")
+        env = make_vec_env("multitask", objects, config, 0, env=env_settings, backend="warp", max_episode_steps=episode)
     try:
         model = make_model("multitask", env, config, seed=0, device=torch_device)
         trainer = CycleTrainer(
-            model, env, objects, config, reward_function(objects, collision, kwargs), seed=0, horizon=episode
+            model, env, objects, config, reward_function(objects, env_settings), seed=0, horizon=episode
         )
         trainer.collect_on_device()
         trainer._one_pass()  # warm-up: kernels, the CUDA graph, the model's first rows

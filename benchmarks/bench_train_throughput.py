@@ -49,13 +49,13 @@ def sized_config(size: str, variant: str, n_objects: int, rollouts: int, device:
 def measure_loop(variant: str, objects: list[str], config: Any, cycles: int) -> dict[str, Any]:
     """Full cycles (collection + updates): env steps/s after one warm-up cycle, and the parts."""
     from baselines.cycle import CycleTrainer, resolve_device
-    from baselines.train import make_model, make_vec_env, reward_function
+    from baselines.train import make_model, make_vec_env, reward_function, training_env
 
     device = resolve_device(config.device)
     env = make_vec_env(variant, objects, config, seed=0)
     try:
         model = make_model(variant, env, config, seed=0, device=str(device))
-        trainer = CycleTrainer(model, env, objects, config, reward_function(objects, config.collision), seed=0)
+        trainer = CycleTrainer(model, env, objects, config, reward_function(objects, training_env(config)), seed=0)
         trainer.cycle()  # warm-up: fills the buffers, first allocations
         cpu = time.process_time()
         stats = [trainer.cycle() for _ in range(cycles)]
@@ -85,6 +85,7 @@ def measure_learner(n_objects: int, hidden: tuple[int, ...], batch: int, updates
     """Updates alone (sampling, normalising, losses, steps) on synthetic episodes of ``n_objects`` objects."""
     from baselines.cycle import CycleTrainer, resolve_device
     from baselines.train import budget_config, make_model, make_vec_env, reward_function
+    from dexbench.env_settings import EnvSettings
     from dexbench.objects import objects_of
 
     names = list(objects_of("train"))[:n_objects] if n_objects > 1 else ["cube"]
@@ -101,7 +102,9 @@ def measure_learner(n_objects: int, hidden: tuple[int, ...], batch: int, updates
     env.dexbench_objects = (names[0],)
     try:
         model = make_model("oracle", env, config, seed=0, device=str(resolve_device(device)))
-        trainer = CycleTrainer(model, env, names, config, reward_function(["cube"], "convex_hull"), seed=0)
+        trainer = CycleTrainer(
+            model, env, names, config, reward_function(["cube"], EnvSettings(collision="convex_hull")), seed=0
+        )
         _fill_synthetic(trainer, episodes_per_object=20)
         trainer._set_train(True)
         trainer.update()
@@ -184,11 +187,14 @@ def measure_collection(num_envs: int, passes: int, device: str) -> dict[str, Any
     config = sized_config("paper", "oracle", 1, num_envs, device, envs=num_envs)
     from baselines.cycle import CycleTrainer, resolve_device
     from baselines.train import make_model, make_vec_env, reward_function
+    from dexbench.env_settings import EnvSettings
 
     env = make_vec_env("oracle", ["cube"], config, seed=0)
     try:
         model = make_model("oracle", env, config, seed=0, device=str(resolve_device(device)))
-        trainer = CycleTrainer(model, env, ["cube"], config, reward_function(["cube"], "convex_hull"), seed=0)
+        trainer = CycleTrainer(
+            model, env, ["cube"], config, reward_function(["cube"], EnvSettings(collision="convex_hull")), seed=0
+        )
         trainer._one_pass()
         start, cpu = time.perf_counter(), time.process_time()
         for _ in range(passes):

@@ -49,6 +49,7 @@ from dexbench.tasks import TASKS, TaskSpec, get_task
 
 if TYPE_CHECKING:
     from dexbench.custom import register_object, register_persisted
+    from dexbench.env_settings import EnvSettings
     from dexbench.envs.hand_env import DexHandEnv, DexRotateEnv, ResetError
     from dexbench.envs.multi import DexHandMultiEnv, DexRotateMultiEnv
     from dexbench.tasks.reorient import ReorientConfig
@@ -60,6 +61,7 @@ if TYPE_CHECKING:
 
 #: Public names loaded on first access, and the module each comes from.
 _LAZY = {
+    "EnvSettings": "dexbench.env_settings",
     "DexHandEnv": "dexbench.envs.hand_env",
     "DexRotateEnv": "dexbench.envs.hand_env",
     "ResetError": "dexbench.envs.hand_env",
@@ -95,6 +97,7 @@ __all__ = [
     "DexRotateEnv",
     "DexRotateMultiEnv",
     "DexRotateVectorEnv",
+    "EnvSettings",
     "ObjectSpec",
     "PointCloudObservation",
     "PointCloudSettings",

@@ -354,7 +354,7 @@ def _add_eval_parser(sub: argparse._SubParsersAction) -> None:
     ev.set_defaults(func=_cmd_eval)
     ev.epilog = (
         "Ranked leaderboard entries use their track's settings: "
-        + "; ".join(f"{name} {dict(spec.env_kwargs)}" for name, spec in TRACKS.items())
+        + "; ".join(f"{name} {spec.env.to_json()}" for name, spec in TRACKS.items())
         + "."
     )
 

@@ -181,3 +181,14 @@ class MeshCheck:
 
 def pytest_configure(config: pytest.Config) -> None:
     config.pluginmanager.register(MeshCheck(), "dexbench-mesh-check")
+
+
+@pytest.fixture
+def no_work(monkeypatch):
+    """Fail the test if an evaluation starts: these inputs must be refused before any work."""
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("the evaluation started before the arguments were checked")
+
+    monkeypatch.setattr("dexbench.eval.harness._run_units", refuse)
+    monkeypatch.setattr("dexbench.eval.harness.evaluate_unit", refuse)

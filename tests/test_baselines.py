@@ -19,7 +19,7 @@ from baselines.episodes import EpisodeReplay, future_probability  # noqa: E402
 from baselines.geometry_nets import GeometryPolicy  # noqa: E402
 from baselines.pointnet import EncoderConfig, PointNetEncoder, PretrainHeads, geodesic_error, rotation_loss  # noqa: E402
 from baselines.sb3_ext import RunningNormalizer  # noqa: E402
-from baselines.train import make_model, make_vec_env, reward_function  # noqa: E402
+from baselines.train import make_model, make_vec_env, reward_function, training_env  # noqa: E402
 from dexbench.cli import main  # noqa: E402
 from dexbench.eval.validation import load_result  # noqa: E402
 from dexbench.layout import obs_slice  # noqa: E402
@@ -208,11 +208,11 @@ def _trainer(variant="oracle", objects=("cube",), **changes):
     )
     th.manual_seed(0)
     cloud = make_settings(config.num_points)
-    env = make_vec_env(variant, list(objects), config, seed=0, cloud=cloud, env_kwargs={"max_episode_steps": HORIZON})
+    env = make_vec_env(variant, list(objects), config, seed=0, cloud=cloud, max_episode_steps=HORIZON)
     model = make_model(variant, env, config, seed=0, cloud=cloud)
     poser = CloudPoser(objects, cloud, config.collision, model.device) if variant == "geometry" else None
     return CycleTrainer(
-        model, env, list(objects), config, reward_function(objects, config.collision), 0, poser, horizon=HORIZON
+        model, env, list(objects), config, reward_function(objects, training_env(config)), 0, poser, horizon=HORIZON
     )
 
 
@@ -765,11 +765,85 @@ def test_train_config_round_trip():
         TrainConfig.from_dict({"total_env_steps": 1, "bogus": 2})
 
 
-# --------------------------------------------------------------------------------- the model is a container
-def test_dexddpg_does_not_train_itself(trainer):
-    for call in (lambda: trainer.model.learn(10), lambda: trainer.model.train(1)):
-        with pytest.raises(NotImplementedError, match="CycleTrainer"):
-            call()
+# ------------------------------------------------------------------------------------ SB3's training loop
+def _weights(trainer) -> list[th.Tensor]:
+    return [t.detach().clone() for t in trainer.model.policy.state_dict().values()]
+
+
+@pytest.mark.parametrize("variant", ["oracle", "geometry"])
+def test_learn_in_sb3s_loop_is_the_cycle_bit_for_bit(variant):
+    """DexDDPG.learn (SB3's OffPolicyAlgorithm.learn) trains exactly as the trainer's own loop: three cycles'
+    losses, success rates and every weight, for a state and a point-cloud variant."""
+    objects = ("cube", "mug") if variant == "geometry" else ("cube",)
+    runs = []
+    for way in ("cycle", "learn"):
+        trainer, stats = _trainer(variant, objects, num_points=16), []
+        if way == "cycle":
+            trainer.run(3 * trainer.steps_per_cycle, stats.append)
+        else:
+            assert trainer.model.learn(3 * trainer.steps_per_cycle, on_cycle=stats.append) is trainer.model
+        losses = [(s.cycle, s.env_steps, s.success_rate, s.actor_loss, s.critic_loss) for s in stats]
+        runs.append((losses, _weights(trainer), trainer.model.normalizer.count))
+        trainer.env.close()
+    (a_losses, a_weights, a_count), (b_losses, b_weights, b_count) = runs
+    assert len(a_losses) == 3 and a_losses == b_losses and a_count == b_count
+    assert all(th.equal(x, y) for x, y in zip(a_weights, b_weights, strict=True))
+
+
+def test_sb3_callbacks_and_logger_work_in_learn(tmp_path):
+    """SB3's CheckpointCallback, EvalCallback, ProgressBarCallback and a custom callback run inside learn(); the
+    callbacks see every vector step; a callback that returns False stops training before the cycle's updates."""
+    from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, EvalCallback
+    from stable_baselines3.common.logger import configure
+
+    from baselines.sb3_ext import DexDDPG
+
+    class Count(BaseCallback):
+        def __init__(self, stop_at: int | None = None) -> None:
+            super().__init__()
+            self.stop_at, self.rollouts = stop_at, 0
+
+        def _on_rollout_end(self) -> None:
+            self.rollouts += 1
+
+        def _on_step(self) -> bool:
+            return self.stop_at is None or self.n_calls < self.stop_at
+
+    trainer = _trainer()
+    eval_env = make_vec_env("oracle", ["cube"], trainer.config, seed=1, max_episode_steps=HORIZON)
+    count = Count()
+    callbacks = [
+        count,
+        CheckpointCallback(save_freq=HORIZON, save_path=str(tmp_path / "ckpt"), name_prefix="dex"),
+        EvalCallback(eval_env, n_eval_episodes=1, eval_freq=2 * HORIZON, log_path=str(tmp_path / "eval"), verbose=0),
+    ]
+    trainer.model.set_logger(configure(str(tmp_path / "logs"), ["csv"]))
+    trainer.model.learn(2 * trainer.steps_per_cycle, callback=callbacks, progress_bar=True)
+    assert count.n_calls == 2 * HORIZON and count.rollouts == 2 and trainer.cycles == 2
+    assert sorted(p.name for p in (tmp_path / "ckpt").iterdir()) == [
+        f"dex_{n}_steps.zip" for n in (HORIZON, 2 * HORIZON)
+    ]
+    assert DexDDPG.load(tmp_path / "ckpt" / f"dex_{2 * HORIZON}_steps.zip").normalizer.count > 0  # after cycle 1
+    assert np.load(tmp_path / "eval" / "evaluations.npz")["timesteps"].tolist() == [2 * HORIZON]
+    log = (tmp_path / "logs" / "progress.csv").read_text().splitlines()
+    header, rows = log[0].split(","), [dict(zip(log[0].split(","), r.split(","), strict=True)) for r in log[1:]]
+    assert "eval/mean_reward" in header  # EvalCallback's keys in the same logger
+    assert [r["time/total_timesteps"] for r in rows if r["train/actor_loss"]] == ["20.0", "40.0"]  # a row per cycle
+    stop = Count(stop_at=5)
+    trainer.model.learn(trainer.steps_per_cycle, callback=stop)
+    assert stop.n_calls == 5 and trainer.cycles == 2 and trainer.replay.sizes.tolist() == [2]  # nothing stored
+    trainer.model.learn(trainer.steps_per_cycle)  # the next cycle starts from a reset and completes
+    assert trainer.cycles == 3 and trainer.replay.sizes.tolist() == [3]
+    eval_env.close()
+    trainer.env.close()
+
+
+def test_learn_needs_a_trainer(trainer):
+    from baselines.sb3_ext import DexDDPG
+
+    model = DexDDPG("MultiInputPolicy", trainer.env, buffer_size=1, learning_starts=0)
+    with pytest.raises(RuntimeError, match="CycleTrainer"):
+        model.learn(10)
 
 
 def test_easy_never_replaces_a_budgets_own_env_settings(tmp_path, capsys):

@@ -10,6 +10,7 @@ import trimesh
 
 import dexbench
 from dexbench.cli import build_parser, main
+from dexbench.env_settings import EnvSettings
 
 pytestmark = pytest.mark.needs_meshes
 
@@ -220,7 +221,7 @@ def test_eval_and_validate_print_the_track_and_why_unranked(home, tmp_path, caps
 
 def test_eval_without_track_lands_in_the_track_it_was_run_on(home, tmp_path, capsys):
     """Without ``--track``, convex-hull settings (the original's geometry) land in the hull track, not unranked."""
-    from dexbench.eval.protocol import HULL_ENV_KWARGS, LITE2_ENV_KWARGS, LITE_ENV_KWARGS, track_for
+    from dexbench.eval.protocol import HULL_ENV, LITE1_ENV, LITE2_ENV, track_for
 
     out = tmp_path / "r.json"
     assert (
@@ -245,6 +246,7 @@ def test_eval_without_track_lands_in_the_track_it_was_run_on(home, tmp_path, cap
     err = capsys.readouterr().err
     assert "track hull (DexRotate v" in err and "collision" not in err.split("unranked:")[-1]
     assert json.loads(out.read_text())["track"] == "hull"
-    assert track_for(HULL_ENV_KWARGS, "rotate") == "hull" and track_for({"collision": "coacd"}, "rotate") == "full"
-    assert track_for(LITE_ENV_KWARGS, "rotate") == "lite" and track_for(LITE_ENV_KWARGS, "reorient") == "full"
-    assert track_for(LITE2_ENV_KWARGS, "rotate") == "lite"  # the current version; v1's settings land there too
+    assert track_for(HULL_ENV) == "hull" and track_for(EnvSettings()) == "full"
+    assert track_for(HULL_ENV.replace(task="reorient")) == "hull"
+    assert track_for(LITE1_ENV) == "lite" and track_for(LITE2_ENV.replace(collision="coacd")) == "full"
+    assert track_for(LITE2_ENV) == "lite"  # the current version; v1's settings land there too

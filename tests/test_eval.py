@@ -7,6 +7,7 @@ import pytest
 from scipy.stats import trim_mean
 
 from dexbench.cli import main
+from dexbench.env_settings import EnvSettings
 from dexbench.eval import EvalSettings, MethodInfo, RunRecord, build_result, evaluate, load_policy_factory
 from dexbench.eval.protocol import episode_seeds
 from dexbench.eval.results import comparable, result_schema
@@ -16,7 +17,7 @@ from dexbench.registration import env_id
 from dexbench.tasks import get_task
 
 pytestmark = pytest.mark.needs_meshes
-SETTINGS = EvalSettings(episodes=2, max_steps=15, collision="convex_hull")
+SETTINGS = EvalSettings(episodes=2, max_steps=15, env=EnvSettings(collision="convex_hull"))
 OBJECTS = ["cube", "mug"]
 RUNS = ["scripted_policy:make", "scripted_policy:make_other"]
 
@@ -130,7 +131,7 @@ def test_sb3_model_zip_policy(tmp_path):
     model = DDPG("MultiInputPolicy", env, learning_starts=10, buffer_size=100, policy_kwargs={"net_arch": [16]}, seed=0)
     path = tmp_path / "ddpg.zip"
     model.save(path)
-    settings = EvalSettings(episodes=1, max_steps=5, collision="convex_hull")
+    settings = EvalSettings(episodes=1, max_steps=5, env=EnvSettings(collision="convex_hull"))
     with pytest.raises(ValueError, match="--trust-policy-code"):  # a pickle: never loaded without the opt-in
         evaluate(str(path), ["cube"], settings)
     result = evaluate(str(path), ["cube"], settings, trust_policy_code=True)
@@ -451,7 +452,7 @@ def test_batched_episodes_match_the_single_env():
     cloud = EvalSettings(
         episodes=2,
         max_steps=4,
-        collision="convex_hull",
+        env=EnvSettings(collision="convex_hull"),
         observation="point_cloud",
         point_cloud={"num_points": 16, "sampling": "surface", "normalize": True, "normals": True},
     )
@@ -467,7 +468,7 @@ def test_vector_backend_matches_lockstep_envs():
     seeds = episode_seeds("cube", 3)
     policy = load_policy_factory("random")(None, __import__("gymnasium").spaces.Box(-1, 1, (20,), np.float32), 0)
     again = load_policy_factory("random")(None, __import__("gymnasium").spaces.Box(-1, 1, (20,), np.float32), 0)
-    settings = EvalSettings(episodes=3, max_steps=10, collision="convex_hull")
+    settings = EvalSettings(episodes=3, max_steps=10, env=EnvSettings(collision="convex_hull"))
     envs = rollout.LockstepEnvs([make_eval_env("cube", settings) for _ in seeds])
     assert rollout._vector_episodes(policy, "cube", settings, seeds, "r") == rollout._batched_episodes(
         again, envs, seeds, "r"
@@ -627,14 +628,15 @@ def test_card_with_a_missing_loader_fails_before_work(card_run, tmp_path, capsys
 
 # ------------------------------------------------------------------------------------------ tasks
 def test_settings_name_a_known_task():
-    assert EvalSettings().task == "rotate" and EvalSettings(task="reorient").env_id("cube") == "DexReorient-cube-v2"
+    reorient = EvalSettings(env=EnvSettings(task="reorient"))
+    assert EvalSettings().task == "rotate" and reorient.env_id("cube") == "DexReorient-cube-v2"
     with pytest.raises(ValueError, match="reorient"):
-        EvalSettings(task="juggle")
+        EnvSettings(task="juggle")
 
 
 @pytest.fixture(scope="module")
 def reorient_run():
-    settings = EvalSettings(task="reorient", episodes=2, max_steps=6, collision="convex_hull")
+    settings = EvalSettings(episodes=2, max_steps=6, env=EnvSettings(task="reorient", collision="convex_hull"))
     return settings, evaluate(["random", "zero"], ["cube"], settings)
 
 

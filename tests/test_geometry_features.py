@@ -13,7 +13,7 @@ from baselines.clouds import CloudPoser, run_settings  # noqa: E402
 from baselines.configs import BUDGETS, TrainConfig  # noqa: E402
 from baselines.cycle import CycleTrainer  # noqa: E402
 from baselines.geometry_nets import POINT_FEATURE  # noqa: E402
-from baselines.train import make_model, make_vec_env, observes_clouds, reward_function  # noqa: E402
+from baselines.train import make_model, make_vec_env, observes_clouds, reward_function, training_env  # noqa: E402
 
 pytestmark = pytest.mark.needs_meshes
 HORIZON = 10
@@ -37,16 +37,14 @@ def _trainer(**changes):
     )
     th.manual_seed(0)
     cloud = run_settings(config)
-    env = make_vec_env(
-        "geometry", list(OBJECTS), config, seed=0, cloud=cloud, env_kwargs={"max_episode_steps": HORIZON}
-    )
+    env = make_vec_env("geometry", list(OBJECTS), config, seed=0, cloud=cloud, max_episode_steps=HORIZON)
     model = make_model("geometry", env, config, seed=0, cloud=cloud)
     nets = model.policy.pointnets()
     for net in nets[1:]:
         net.load_state_dict(nets[0].state_dict())  # one frozen encoder in the four networks
     poser = CloudPoser(OBJECTS, cloud, config.collision, model.device) if observes_clouds("geometry", config) else None
     return CycleTrainer(
-        model, env, list(OBJECTS), config, reward_function(OBJECTS, config.collision), 0, poser, horizon=HORIZON
+        model, env, list(OBJECTS), config, reward_function(OBJECTS, training_env(config)), 0, poser, horizon=HORIZON
     )
 
 

@@ -49,8 +49,8 @@ def test_geometry_does_not_import_the_hand():
 
 
 def test_an_evaluation_may_name_its_hand():
-    from dexbench.eval.env_kwargs import check_env_kwargs
+    from dexbench.env_settings import EnvSettings
 
-    check_env_kwargs({"hand": "shadow"}, "rotate")
-    with pytest.raises(ValueError, match="env_kwargs: hand must be one of"):
-        check_env_kwargs({"hand": "leap"}, "rotate")
+    assert EnvSettings.from_kwargs({"collision": "coacd", "hand": "shadow"}) == EnvSettings()
+    with pytest.raises(ValueError, match="hand must be one of"):
+        EnvSettings(hand="leap")

@@ -11,6 +11,7 @@ import pytest
 
 import dexbench
 from dexbench.cli import main
+from dexbench.env_settings import EnvSettings
 from dexbench.eval import EvalSettings, MethodInfo, RunRecord, build_result, evaluate
 from dexbench.eval.leaderboard import LeaderboardError, submit
 from dexbench.eval.tables import build_table, escape_cell
@@ -18,7 +19,7 @@ from dexbench.eval.validation import ResultValidationError, load_result, validat
 from dexbench.tasks import get_task
 
 pytestmark = pytest.mark.needs_meshes
-SETTINGS = EvalSettings(episodes=1, max_steps=5, collision="convex_hull")
+SETTINGS = EvalSettings(episodes=1, max_steps=5, env=EnvSettings(collision="convex_hull"))
 OBJECTS = ["cube", "mug"]
 
 
@@ -84,7 +85,7 @@ def test_submit_refuses_invalid_and_duplicates(tmp_path, root, per_object, capsy
 
 def test_build_ranks_only_default_protocol_splits(tmp_path, root, per_object, monkeypatch):
     _no_split_rule(monkeypatch)  # a 2-object "split"
-    monkeypatch.setattr("dexbench.eval.leaderboard.is_default_protocol", lambda *a: True)
+    monkeypatch.setattr("dexbench.eval.protocol.Track.admits", lambda *a: True)
     submit(_write(tmp_path, per_object, "zero", split="test"), root / "entries")
     submit(_write(tmp_path, per_object, "rnd", policy="random", split="train"), root / "entries")
     monkeypatch.undo()
@@ -92,14 +93,14 @@ def test_build_ranks_only_default_protocol_splits(tmp_path, root, per_object, mo
     # convex_hull collision is not the benchmark's default: unranked (and named apart).
     target = submit(_write(tmp_path, per_object, "hull", policy="scripted_policy:make", split="test"), root / "entries")
     assert "unranked" in target.name
-    monkeypatch.setattr("dexbench.eval.leaderboard.is_default_protocol", lambda *a: True)
+    monkeypatch.setattr("dexbench.eval.protocol.Track.admits", lambda *a: True)
     table = build_table(root / "entries")
     ranked, self_reported = table.split("Self-reported results")
     assert "Unranked" not in table and "| 2 | rnd |" in ranked  # without a held-out entry: ranked last
     # A policy factory is code: CI never runs it, so its result is listed as self-reported, never ranked.
     assert "| hull |" not in ranked and "| hull | test |" in self_reported
     assert "scripted\\_policy:make" in self_reported and "not a model.zip committed under" in self_reported
-    monkeypatch.setattr("dexbench.eval.leaderboard.is_default_protocol", lambda *a: False)
+    monkeypatch.setattr("dexbench.eval.protocol.Track.admits", lambda *a: False)
     table = build_table(root / "entries")
     assert "held-out IQM [95% CI]" not in table and "collision=convex\\_hull" in table.split("Unranked")[1]
 
@@ -151,21 +152,21 @@ def test_build_out_into_a_file_path_is_an_error(tmp_path, root, capsys):
 
 def test_one_table_per_task_and_track(tmp_path, root, per_object, monkeypatch):
     from dexbench.eval.leaderboard import entry_name
-    from dexbench.eval.protocol import TRACKS, track_offers
+    from dexbench.eval.protocol import TRACKS
     from dexbench.eval.tables import table_title
     from dexbench.tasks import TASKS
 
     empty = build_table(root / "entries")
     for family in TASKS:
         for track in TRACKS:
-            assert (f"## {table_title(family, track)}" in empty) == track_offers(track, family)
-            assert (f"No entries yet for the {family} task on the {track} track." in empty) == track_offers(
-                track, family
+            assert (f"## {table_title(family, track)}" in empty) == TRACKS[track].offers(family)
+            assert (f"No entries yet for the {family} task on the {track} track." in empty) == TRACKS[track].offers(
+                family
             )
-    assert f"## {table_title('rotate', 'lite')}" in empty and not track_offers("lite", "reorient")
+    assert f"## {table_title('rotate', 'lite')}" in empty and not TRACKS["lite"].offers("reorient")
     assert empty.index("DexRotate") < empty.index("DexReorient")  # in the order of TASKS
     _no_split_rule(monkeypatch)
-    monkeypatch.setattr("dexbench.eval.leaderboard.is_default_protocol", lambda *a: True)
+    monkeypatch.setattr("dexbench.eval.protocol.Track.admits", lambda *a: True)
     submit(_write(tmp_path, per_object, "zero", split="test"), root / "entries")
     reorient = json.loads(_write(tmp_path, per_object, "zero", split="test").read_text())
     reorient["task"]["family"] = "reorient"
@@ -206,7 +207,7 @@ def test_committed_entries_build(capsys):
 def test_a_past_env_version_validates_but_is_never_ranked(tmp_path, per_object, monkeypatch):
     from dexbench.eval.leaderboard import is_ranked, superseded
 
-    monkeypatch.setattr("dexbench.eval.leaderboard.is_default_protocol", lambda *a: True)
+    monkeypatch.setattr("dexbench.eval.protocol.Track.admits", lambda *a: True)
     # only the version decides
     monkeypatch.setattr("dexbench.eval.leaderboard.ranked_splits", lambda track: ("custom",))
     doc = json.loads(_write(tmp_path, per_object, "zero").read_text())

@@ -12,10 +12,11 @@ import pytest
 from dexbench.cli import main
 from dexbench.eval.leaderboard import entry_name, is_ranked, superseded
 from dexbench.eval.policy import model_sha256
-from dexbench.eval.protocol import LITE2_ENV_KWARGS, LITE_ENV_KWARGS, TRACKS, training_issues
+from dexbench.eval.protocol import LITE1_ENV, LITE2_ENV, TRACKS
 from dexbench.eval.tables import build_sections
 from dexbench.eval.validation import ResultValidationError, load_result, validate_result
 from dexbench.objects import LITE_TRAIN_OBJECTS, SPLITS, TRAIN_OBJECTS
+from dexbench.tasks import rotate
 
 ROOT = Path(__file__).resolve().parents[1]
 ENTRIES = ROOT / "leaderboard" / "entries"
@@ -29,18 +30,18 @@ def test_lite_definition_is_frozen():
     assert set(LITE_TRAIN_OBJECTS) <= set(TRAIN_OBJECTS) and SPLITS["lite"] is LITE_TRAIN_OBJECTS
     assert spec.training_objects == LITE_TRAIN_OBJECTS and spec.max_training_env_steps == 500_000
     assert spec.tasks == ("rotate",) and spec.ranked_splits == ("test", "lite") and spec.version == 2
-    assert (spec.episodes, spec.max_steps, spec.env_kwargs) == (5, 100, LITE2_ENV_KWARGS)
-    assert LITE2_ENV_KWARGS == {
+    assert (spec.episodes, spec.max_steps, spec.env) == (5, 100, LITE2_ENV)
+    assert LITE2_ENV.to_json() == {
         "collision": "convex_hull",
         "config": {"init_yaw_range": [0.0, 0.0], "goal_yaw_range": [0.4, 0.8], "goal_mode": "relative_either_way"},
     }
     (v1,) = spec.past
     assert (v1.version, v1.max_training_env_steps) == (1, 100_000)
-    assert (
-        v1.env_kwargs
-        == LITE_ENV_KWARGS
-        == {"collision": "convex_hull", "config": {"init_yaw_range": [0.0, 0.0], "goal_yaw_range": [0.3, 0.5]}}
-    )
+    assert v1.env is LITE1_ENV and LITE1_ENV.config == rotate.EASY  # the preset, referenced
+    assert LITE1_ENV.to_json() == {
+        "collision": "convex_hull",
+        "config": {"init_yaw_range": [0.0, 0.0], "goal_yaw_range": [0.3, 0.5]},
+    }
 
 
 def test_tracks_are_frozen_values():
@@ -62,15 +63,15 @@ def test_lite_objects_follow_their_rule():
 
 
 def test_training_rules():
-    assert training_issues("lite", "lite", [500_000, 90_000]) == []
-    assert training_issues("lite", "none", [0]) == []
-    assert training_issues("lite", ["can", "knife"], [1]) == []
-    (objects,) = training_issues("lite", ["can", "cube"], [1])
+    assert TRACKS["lite"].training_issues("lite", [500_000, 90_000]) == []
+    assert TRACKS["lite"].training_issues("none", [0]) == []
+    assert TRACKS["lite"].training_issues(["can", "knife"], [1]) == []
+    (objects,) = TRACKS["lite"].training_issues(["can", "cube"], [1])
     assert "cube" in objects and "10 training objects" in objects
-    (budget,) = training_issues("lite", "lite", [500_000, 500_001])
+    (budget,) = TRACKS["lite"].training_issues("lite", [500_000, 500_001])
     assert "500,001" in budget and "500,000" in budget
-    assert len(training_issues("lite", "train", [10**6])) == 2
-    assert training_issues("full", "train", [10**9]) == []  # the full track has no training rules
+    assert len(TRACKS["lite"].training_issues("train", [10**6])) == 2
+    assert TRACKS["full"].training_issues("train", [10**9]) == []  # the full track has no training rules
 
 
 @pytest.mark.needs_meshes
@@ -114,7 +115,7 @@ def test_eval_on_the_lite_track_takes_its_settings(tmp_path, capsys):
         == 0
     )
     doc = load_result(out)
-    assert doc["track"] == "lite" and doc["evaluation"]["env_kwargs"] == LITE2_ENV_KWARGS
+    assert doc["track"] == "lite" and doc["evaluation"]["env_kwargs"] == LITE2_ENV.to_json()
     assert "track lite" in capsys.readouterr().err and not is_ranked(doc)  # a custom list, 1 episode
 
 
@@ -237,8 +238,7 @@ def test_score_dict_of_the_lite_entries(tmp_path, capsys):
 def test_the_python_api_takes_a_checkpoint_folder():
     from dexbench.eval import EvalSettings, evaluate
 
-    kwargs = dict(LITE_ENV_KWARGS)
-    settings = EvalSettings(episodes=1, max_steps=3, collision=kwargs.pop("collision"), env_kwargs=kwargs)
+    settings = EvalSettings(episodes=1, max_steps=3, env=LITE1_ENV)
     (entry,) = evaluate(str(CHECKPOINTS / "multitask-lite-s0"), ["can"], settings)
     assert entry["object"] == "can" and entry["runs"][0]["episodes"] == 1
 
@@ -262,7 +262,7 @@ def test_lite_v2_references_are_ranked_with_their_checkpoints():
     entries = _v2_entries()
     assert V2_METHODS <= {d["method"]["name"] for d in entries.values()}
     for name, doc in entries.items():
-        assert is_ranked(doc) and doc["evaluation"]["env_kwargs"] == LITE2_ENV_KWARGS, name
+        assert is_ranked(doc) and doc["evaluation"]["env_kwargs"] == LITE2_ENV.to_json(), name
         assert doc["task"]["split"] in ("test", "lite") and doc["libraries"]["mujoco"] == TRACKS["lite"].mujoco
         for run in doc["runs"]:
             if run["policy"] in ("random", "zero"):

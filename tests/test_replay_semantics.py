@@ -175,12 +175,12 @@ def test_paper_stores_t_plus_one_copies_and_clean_once():
 def _cli_config(*argv: str):
     import argparse
 
-    from baselines.cli import _config, register
+    from baselines.cli import _recipe, register
 
     parser = argparse.ArgumentParser()
     register(parser.add_subparsers())
     args = parser.parse_args(["train", *argv])
-    return _config(args, 3)
+    return _recipe(args, 3).config()
 
 
 def test_cli_clean_and_replay_override():

@@ -187,10 +187,11 @@ def test_a_failed_job_is_one_line_naming_it(tmp_path, capsys):
 
 @pytest.mark.parametrize("budget", ["smoke", "short", "lite", "lite2", "paper"])
 def test_the_cli_and_a_sweep_resolve_the_same_config(budget):
-    """Every budget x variant x clean: ``dexbench train`` and a sweep job train with one config."""
+    """Every budget x variant x clean: ``dexbench train`` and a sweep job resolve one recipe (config, env settings,
+    encoder pre-training)."""
     import argparse
 
-    from baselines.cli import _config, register
+    from baselines.cli import _recipe, register
     from baselines.configs import BUDGETS
     from baselines.sweep_spec import Job, Method
 
@@ -205,12 +206,13 @@ def test_the_cli_and_a_sweep_resolve_the_same_config(budget):
             method = Method(variant, objects, "x", clean=clean, per_object=variant == "oracle")
             spec = load_spec(SPECS / "lite.toml")
             spec = type(spec)(**{**spec.__dict__, "budget": budget, "methods": (method,)})
-            n = None if variant == "oracle" else len(objects)
-            assert spec.config(Job("k", method, objects, 0)) == _config(args, n or 1), (budget, variant, clean)
-            if variant == "geometry":  # the control, both ways
+            cli, sweep = _recipe(args, len(objects)), spec.recipe(Job("k", method, objects, 0))
+            assert sweep.config() == cli.config() and sweep.env() == cli.env(), (budget, variant, clean)
+            if variant == "geometry":  # its encoder, and the control, both ways
+                assert sweep.encoder(seed=0) == cli.encoder(seed=0), (budget, clean)
                 args.point_features = "constant"
                 control = Method(variant, objects, "x", clean=clean, point_features="constant")
-                assert spec.config(Job("k", control, objects, 0)) == _config(args, n), (budget, clean)
+                assert spec.config(Job("k", control, objects, 0)) == _recipe(args, len(objects)).config()
     assert BUDGETS["paper"].clean(BUDGETS["paper"].configs["geometry"]).collision == "coacd"
 
 
@@ -219,6 +221,7 @@ def test_a_finished_run_of_another_definition_is_never_reused(tmp_path):
     from baselines.configs import BUDGETS
     from baselines.run_folder import run_meta, write_run
     from baselines.sweep_spec import SweepSpecError
+    from baselines.train import training_env
 
     spec = load_spec(_spec(tmp_path, TINY.replace("seeds = [0, 1]", "seeds = [0]")))
     out = tmp_path / "sweep"
@@ -236,7 +239,7 @@ def test_a_finished_run_of_another_definition_is_never_reused(tmp_path):
                 config=spec.config(job).to_dict(),
                 encoder=None,
                 finetune=False,
-                env_kwargs=dict(BUDGETS[spec.budget].env_kwargs or {}),
+                env=training_env(spec.config(job), spec.task, BUDGETS[spec.budget].env),
             ),
         )
         (out / "checkpoints" / job.key).mkdir(parents=True)

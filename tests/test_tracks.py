@@ -19,12 +19,12 @@ def test_the_core_install_gets_every_tracks_engine():
 
 def test_each_track_admits_its_own_settings_and_supersedes_only_its_past():
     for track in TRACKS.values():
-        assert track.admits(track.episodes, track.max_steps, dict(track.env_kwargs))
-        assert not track.admits(track.episodes + 1, track.max_steps, dict(track.env_kwargs))
-        assert track.superseded_by(dict(track.env_kwargs)) is None
+        assert track.admits(track.episodes, track.max_steps, track.env)
+        assert not track.admits(track.episodes + 1, track.max_steps, track.env)
+        assert track.superseded_by(track.env) is None
         for past in track.past:
-            assert past.version < track.version and track.superseded_by(dict(past.env_kwargs)) == past.version
-            assert not track.admits(track.episodes, track.max_steps, dict(past.env_kwargs))
+            assert past.version < track.version and track.superseded_by(past.env) == past.version
+            assert not track.admits(track.episodes, track.max_steps, past.env)
 
 
 def test_the_result_line_says_when_the_engine_is_not_the_tracks():

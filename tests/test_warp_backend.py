@@ -198,7 +198,8 @@ def _trainer(backend: str, noise: bool, variant: str = "multitask"):
     from baselines.clouds import CloudPoser, run_settings
     from baselines.configs import BUDGETS
     from baselines.cycle import CycleTrainer
-    from baselines.train import make_model, make_vec_env, reward_function
+    from baselines.train import make_model, make_vec_env, reward_function, training_env
+    from dexbench.env_settings import EnvSettings
 
     th.manual_seed(0)
     config = (
@@ -206,11 +207,11 @@ def _trainer(backend: str, noise: bool, variant: str = "multitask"):
     )
     if not noise:
         config = config.replace(action_noise=0.0, random_eps=0.0)
-    objects, kwargs = ["cube", "apple"], {"max_episode_steps": 4, "config": {"settle_steps": 2}}
+    objects, settings = ["cube", "apple"], EnvSettings(config={"settle_steps": 2})
     cloud = run_settings(config)
-    env = make_vec_env(variant, objects, config, 0, cloud=cloud, env_kwargs=kwargs, backend=backend)
+    env = make_vec_env(variant, objects, config, 0, cloud=cloud, env=settings, backend=backend, max_episode_steps=4)
     model = make_model(variant, env, config, seed=0, cloud=cloud)
-    reward = reward_function(objects, config.collision, kwargs)
+    reward = reward_function(objects, training_env(config, env=settings))
     poser = CloudPoser(objects, cloud, config.collision, th.device("cpu")) if variant == "geometry" else None
     trainer = CycleTrainer(model, env, objects, config, reward, seed=0, poser=poser, horizon=4)
     return trainer, env

@@ -18,19 +18,17 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-import gymnasium as gym
 import numpy as np
 
 import benchmarks.defaults  # noqa: F401  (asset source / cache defaults)
 import dexbench  # noqa: F401
-from baselines.cli import easy_kwargs
+from baselines.recipe import easy_env
 from benchmarks import envelope
-from dexbench.registration import env_id
 
 
 def success_rate(name: str, act: Callable, episodes: int, collision: str) -> float:
     """Last-step success of ``act`` over ``episodes`` fixed-seed episodes of the easy task on ``name``."""
-    env = gym.make(env_id(name), collision=collision, **easy_kwargs())
+    env = easy_env().replace(collision=collision).make(name)
     wins = 0
     for ep in range(episodes):
         obs, info = env.reset(seed=10_000 + ep)
@@ -82,9 +80,9 @@ def main() -> None:
     envelope.mark_start()
     torch.set_num_threads(1)
     config = BUDGETS["short"].configs["oracle"].replace(collision=args.collision, device="cpu")
-    env = make_vec_env("oracle", [args.object], config, args.seed, env_kwargs=easy_kwargs())
+    env = make_vec_env("oracle", [args.object], config, args.seed, env=easy_env())
     model = make_model("oracle", env, config, seed=args.seed)
-    reward = reward_function([args.object], args.collision, easy_kwargs())
+    reward = reward_function([args.object], easy_env().replace(collision=args.collision))
     trainer = CycleTrainer(model, env, [args.object], config, reward, seed=args.seed)
 
     def policy(obs: dict[str, np.ndarray]) -> np.ndarray:

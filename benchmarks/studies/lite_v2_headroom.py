@@ -44,21 +44,22 @@ def _train(
     budget: str,
 ) -> Path:
     from baselines.train import budget_config, train
+    from dexbench.env_settings import EnvSettings
 
     model = run_dir / "model.zip"
     if model.exists():
         return model
     config = budget_config(budget, variant, len(objects)).replace(total_env_steps=env_steps)
-    kwargs = {k: v for k, v in env_kwargs.items() if k != "collision"}
+    env = EnvSettings.from_kwargs(env_kwargs)
     start = time.perf_counter()
     train(
         variant,
         run_dir,
         objects=list(objects),
-        config=config.replace(collision=env_kwargs["collision"]),
+        config=config.replace(collision=env.collision),
         seed=seed,
         budget=budget,
-        env_kwargs=kwargs,
+        env=env,
         progress=False,
         log=lambda _: None,
         resume=True,
@@ -76,13 +77,13 @@ def _wait_for(model: Path, poll_s: float = 60.0) -> Path:
 
 def _evaluate(model: Path, objects: tuple[str, ...], env_kwargs: dict[str, Any], episodes: int) -> dict[str, list]:
     """Per object: the last-step success (0/1) of each episode."""
+    from dexbench.env_settings import EnvSettings
     from dexbench.eval import EvalSettings, evaluate
 
     out = model.parent / f"eval-{episodes}.json"
     if out.exists():
         return json.loads(out.read_text())
-    kwargs = {k: v for k, v in env_kwargs.items() if k != "collision"}
-    settings = EvalSettings(episodes=episodes, collision=env_kwargs["collision"], env_kwargs=kwargs)
+    settings = EvalSettings(episodes=episodes, env=EnvSettings.from_kwargs(env_kwargs))
     records = evaluate([str(model)], list(objects), settings, jobs=1, trust_policy_code=True)  # this study's runs
     per_object = {r["object"]: [float(e < 0.1) for e in r["runs"][0]["final_rotation_error"]] for r in records}
     out.write_text(json.dumps(per_object) + "\n")

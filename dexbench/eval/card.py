@@ -23,10 +23,11 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Literal, get_args
 
+from dexbench.env_settings import EnvSettings
 from dexbench.geometry import MAX_POINTS  # the cards' bound is the settings' (re-exported)
 from dexbench.objects import NAME_PATTERN
-from dexbench.tasks import TASKS
-from dexbench_assets.params import CollisionMode
+from dexbench.tasks import DEFAULT_TASK, TASKS
+from dexbench_assets.params import COLLISION_MODES
 
 #: File name of the card, beside ``model.zip`` in a run folder (the one place this name is defined).
 CARD_FILE = "dexbench_policy.json"
@@ -35,7 +36,6 @@ CARD_FORMAT = "dexbench-policy-card/1"
 #: What a policy observes: the state dict, or the state dict with point clouds (the one list of them).
 ObservationType = Literal["state", "point_cloud"]
 OBSERVATIONS: tuple[ObservationType, ...] = get_args(ObservationType)
-COLLISION_MODES: tuple[str, ...] = get_args(CollisionMode)
 #: Leaderboard method names: the result schema's rule (letters, digits, `` ._+()-``; at most 80 characters).
 METHOD_NAME_PATTERN = r"[A-Za-z0-9][A-Za-z0-9 ._+()-]{0,79}"
 #: Display text (algorithm, variant): printable, no control characters or Markdown/HTML specials.
@@ -49,8 +49,6 @@ OPTIONAL_FIELDS = ("point_cloud", "task", "env_kwargs", "hyperparameters")
 MAX_CARD_BYTES = 1_000_000
 #: Deepest nesting of JSON values inside ``env_kwargs`` / ``hyperparameters``.
 MAX_DEPTH = 8
-#: The env kwargs a card may state: those of an evaluation env (the object and the task are set per unit).
-CARD_ENV_KWARGS = ("collision", "reward_type", "config", "width", "height")
 
 
 class PolicyCardError(ValueError):
@@ -77,9 +75,14 @@ class PolicyCard:
         _check(self.to_dict())
 
     @property
+    def env(self) -> EnvSettings:
+        """The env settings the policy was trained with (its ``env_kwargs``, on its task or the default one)."""
+        return EnvSettings.from_kwargs(self.env_kwargs, task=self.task or DEFAULT_TASK)
+
+    @property
     def collision(self) -> str:
         """The collision geometry the policy was trained with (``env_kwargs["collision"]``)."""
-        return str(self.env_kwargs["collision"])
+        return self.env.collision
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-friendly form (the card file's content)."""
@@ -243,13 +246,12 @@ def _check_env(card: dict[str, Any]) -> None:
     if not isinstance(kwargs, Mapping):
         _fail("env_kwargs", f"must be a JSON object, got {type(kwargs).__name__}")
     check_json_value("env_kwargs", kwargs)
-    if "object_name" in kwargs or "task" in kwargs:
-        _fail("env_kwargs", "must not set object_name or task: the evaluation sets them for every object")
-    unknown = sorted(set(kwargs) - set(CARD_ENV_KWARGS))
-    if unknown:
-        _fail("env_kwargs", f"unknown env kwarg(s) {unknown}; a card may state {list(CARD_ENV_KWARGS)}")
     if kwargs.get("collision") not in COLLISION_MODES:
         _fail("env_kwargs.collision", f"must be one of {COLLISION_MODES}, got {kwargs.get('collision')!r:.100}")
+    try:
+        EnvSettings.from_kwargs(kwargs, task=card["task"] or DEFAULT_TASK)
+    except ValueError as err:
+        _fail("env_kwargs", _first_line(err))
 
 
 def _is_int(value: Any) -> bool:

@@ -12,7 +12,7 @@ import json
 import re
 import shlex
 import sys
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -28,7 +28,7 @@ from dexbench.eval.card import (
 from dexbench.eval.outputs import check_out_path, is_stdout, write_output
 from dexbench.eval.policy import load_policy_factory, model_sha256, policy_files, resolve_policy_spec
 from dexbench.eval.progress import progress_path
-from dexbench.eval.protocol import DEFAULT_TRACK, TRACKS, episode_seeds, track_for, track_offers, training_issues
+from dexbench.eval.protocol import DEFAULT_TRACK, TRACKS, episode_seeds, track_for
 from dexbench.eval.results import MethodInfo, RunRecord, build_result
 from dexbench.eval.settings import EvalSettings
 from dexbench.eval.validation import ResultValidationError, validate_result
@@ -104,49 +104,43 @@ def _task(args: argparse.Namespace, card: PolicyCard | None) -> str:
     return task
 
 
-def _track_settings(track: str) -> EvalSettings:
-    """The track's evaluation settings (those of a policy without a card)."""
-    spec = TRACKS[track]
-    kwargs = dict(spec.env_kwargs)
-    return EvalSettings(
-        episodes=spec.episodes, max_steps=spec.max_steps, collision=kwargs.pop("collision"), env_kwargs=kwargs
-    )
+def _settings(args: argparse.Namespace, card: PolicyCard | None) -> tuple[str, EvalSettings]:
+    """The evaluation's track and settings: the flags, else the policy card, else the track's.
 
-
-def _settings(args: argparse.Namespace, card: PolicyCard | None) -> EvalSettings:
-    """The evaluation's settings: the flags, else the policy card, else the track's.
-
-    Without ``--track``, ``args.track`` becomes the track whose env settings the evaluation ends up with
+    Without ``--track``, the track is the one whose env settings the evaluation ends up with
     (:func:`~dexbench.eval.protocol.track_for`), else the default (the settings are recomputed only when another
-    track is chosen: its episodes and steps are then the defaults).
+    track is chosen: its episodes and steps are then its own).
     """
     if getattr(args, "track", None) is not None:
-        return _track_settings_for(args, card)
-    args.track = DEFAULT_TRACK
-    settings = _track_settings_for(args, card)
-    inferred = track_for({"collision": settings.collision, **settings.env_kwargs}, settings.task)
+        return args.track, _settings_on(args.track, args, card)
+    settings = _settings_on(DEFAULT_TRACK, args, card)
+    inferred = track_for(settings.env)
     if inferred == DEFAULT_TRACK:
-        return settings
-    args.track = inferred
-    return _track_settings_for(args, card)
+        return DEFAULT_TRACK, settings
+    return inferred, _settings_on(inferred, args, card)
 
 
-def _track_settings_for(args: argparse.Namespace, card: PolicyCard | None) -> EvalSettings:
-    track, task = args.track, _task(args, card)
-    if not track_offers(track, task):
-        offered = ", ".join(TRACKS[track].tasks)
+def _settings_on(track: str, args: argparse.Namespace, card: PolicyCard | None) -> EvalSettings:
+    """Flags over the card over ``track``'s ranked settings: one :class:`EvalSettings`, its env settings once."""
+    spec, task = TRACKS[track], _task(args, card)
+    if not spec.offers(task):
+        offered = ", ".join(spec.tasks or ())
         raise ValueError(f"--track {track} ranks the {offered} task only; evaluate task {task!r} on another track")
-    base = _track_settings(track)
-    settings = EvalSettings.from_card(card, episodes=base.episodes, max_steps=base.max_steps) if card else base
-    flags = (("collision", args.collision), ("episodes", args.episodes), ("max_steps", args.max_steps))
-    overrides: dict[str, Any] = {"task": task, **{k: v for k, v in flags if v is not None}}
+    env = (card.env if card else spec.env_for(task)).replace(task=task)
+    if args.collision is not None:
+        env = env.replace(collision=args.collision)
+    settings = EvalSettings.for_track(spec, task, env=env)
+    if card:
+        settings = settings.replace(observation=card.observation, point_cloud=card.point_cloud)
+    flags = (("episodes", args.episodes), ("max_steps", args.max_steps))
+    overrides: dict[str, Any] = {k: v for k, v in flags if v is not None}
     observation = args.observation or settings.observation
     cloud = settings.point_cloud if observation == "point_cloud" else None
     if observation == "point_cloud" and (cloud is None or args.num_points):
         cloud = {**(cloud or default_point_cloud()), **({"num_points": args.num_points} if args.num_points else {})}
     elif args.num_points:
         raise ValueError("--num-points needs --observation point_cloud (or a point-cloud policy card)")
-    return replace(settings, observation=observation, point_cloud=cloud, **overrides)
+    return settings.replace(observation=observation, point_cloud=cloud, **overrides)
 
 
 def default_point_cloud() -> dict[str, Any]:
@@ -247,7 +241,7 @@ def check_track(track: str, method: MethodInfo, runs: list[RunRecord]) -> None:
 
     The error is one line naming the rule (a task the track has no table for is refused with the settings).
     """
-    issues = training_issues(track, method.training_objects, [run.training_env_steps for run in runs])
+    issues = TRACKS[track].training_issues(method.training_objects, [run.training_env_steps for run in runs])
     if issues:
         raise ValueError(
             f"--track {track}: the declared training does not fit the track: {'; '.join(issues)} "
@@ -354,11 +348,10 @@ def prepare_request(args: argparse.Namespace, objects: tuple[str, ...]) -> EvalR
     cards = _cards(list(args.policy))
     method = _method(args, cards)
     explicit = getattr(args, "track", None) is not None
-    settings, runs = _settings(args, cards[0]), _runs(args, cards)
-    if not explicit and training_issues(args.track, method.training_objects, [run.training_env_steps for run in runs]):
-        args.track = DEFAULT_TRACK  # inferred from the settings, but the training breaks its rules: unranked there
-        settings = _settings(args, cards[0])
-    track = args.track
+    (track, settings), runs = _settings(args, cards[0]), _runs(args, cards)
+    if not explicit and TRACKS[track].training_issues(method.training_objects, [r.training_env_steps for r in runs]):
+        track = DEFAULT_TRACK  # inferred from the settings, but the training breaks its rules: unranked there
+        settings = _settings_on(track, args, cards[0])
     check_track(track, method, runs)
     inputs = _inputs(list(args.policy))
     progress = None if is_stdout(out) else progress_path(out)

@@ -18,15 +18,9 @@ from collections import Counter
 from pathlib import Path
 from typing import Any
 
-from dexbench.eval.protocol import (
-    DEFAULT_TRACK,
-    TRACKS,
-    is_default_protocol,
-    track_offers,
-    training_issues,
-)
+from dexbench.eval.protocol import DEFAULT_TRACK, TRACKS
 from dexbench.eval.results import write_json_atomic
-from dexbench.eval.validation import ResultValidationError, load_result, result_task, result_track
+from dexbench.eval.validation import ResultValidationError, load_result, result_env, result_task, result_track
 from dexbench.objects import SPLITS
 from dexbench.tasks import DEFAULT_TASK
 
@@ -65,13 +59,13 @@ def ranked_splits(track: str) -> tuple[str, ...]:
 
 
 def declared_training_issues(doc: dict[str, Any]) -> list[str]:
-    """Why a result's declared training breaks its track's rules (:func:`~dexbench.eval.protocol.training_issues`).
+    """Why a result's declared training breaks its track's rules (:meth:`Track.training_issues`).
 
     Also: a held-out (``test``) result of a method that declares training on any of the objects it was evaluated
     on is never ranked as held-out.
     """
     steps = [run["training_env_steps"] for run in doc["runs"]]
-    out = training_issues(result_track(doc), doc["method"]["training_objects"], steps)
+    out = TRACKS[result_track(doc)].training_issues(doc["method"]["training_objects"], steps)
     declared = doc["method"]["training_objects"]
     if doc["task"]["split"] == "test" and declared != "none":
         trained = set(SPLITS[declared] if isinstance(declared, str) else declared)
@@ -95,8 +89,9 @@ def _setting_differences(doc: dict[str, Any], sources: dict[str, str]) -> list[s
         if ev[key] != getattr(spec, name):
             where = f" {sources[key]}" if key in sources else ""
             out.append(f"{_setting(name, ev[key])}{where} (the {track} track uses {getattr(spec, name)})")
-    kwargs, wanted = ev["env_kwargs"], dict(spec.env_kwargs)
-    if spec.superseded_by(kwargs) is not None:  # a past definition's settings: superseded() says so
+    env = result_env(doc)
+    kwargs, wanted = env.to_json(), (spec.env_for(env.task) if spec.offers(env.task) else spec.env).to_json()
+    if spec.superseded_by(env) is not None:  # a past definition's settings: superseded() says so
         wanted = kwargs
     for key in sorted(set(kwargs) | set(wanted)):
         if kwargs.get(key) == wanted.get(key) and (key in kwargs) == (key in wanted):
@@ -123,13 +118,13 @@ def ranking_issues(doc: dict[str, Any], sources: dict[str, str] | None = None) -
         kind = "an object list" if split == "custom" else "a split"
         issues.append(f"split={split}, {kind} the {track} track does not rank (it ranks the "
                       f"{', '.join(ranked_splits(track))} splits)")  # fmt: skip
-    if not track_offers(track, family):
+    if not TRACKS[track].offers(family):
         issues.append(f"the {track} track has no table for task {family!r}")
     issues.extend(declared_training_issues(doc))
     old = superseded(doc)
     if old:
         issues.append(old)
-    if not is_default_protocol(ev["episodes_per_object"], ev["max_steps"], ev["env_kwargs"], track):
+    if not TRACKS[track].admits(ev["episodes_per_object"], ev["max_steps"], result_env(doc)):
         differences = _setting_differences(doc, sources or {})
         issues.extend(differences if differences or old else ["its settings differ from the track's"])
     return issues
@@ -151,7 +146,7 @@ def superseded(doc: dict[str, Any]) -> str | None:
     if version != current:
         return f"env v{version}, superseded by v{current}"
     track = TRACKS[result_track(doc)]
-    past = track.superseded_by(doc["evaluation"]["env_kwargs"])
+    past = track.superseded_by(result_env(doc))
     return None if past is None else f"{track.title} track v{past}, superseded by v{track.version}"
 
 
@@ -165,7 +160,7 @@ def entry_name(doc: dict[str, Any]) -> str:
 
     slug = re.sub(r"[^a-z0-9]+", "-", doc["method"]["name"].lower()).strip("-")
     family, track = table_key(doc)
-    past = TRACKS[track].superseded_by(doc["evaluation"]["env_kwargs"])
+    past = TRACKS[track].superseded_by(result_env(doc))
     label = track if past is None else f"{track}-v{past}"  # a past track version's settings: e.g. lite-v1
     prefix = "".join(
         f"{part}-" for part, default in ((family, DEFAULT_TASK), (label, DEFAULT_TRACK)) if part != default
@@ -228,11 +223,10 @@ def reproduce_command(name: str, doc: dict[str, Any]) -> str | None:
     """
     import shlex
 
-    ev, track = doc["evaluation"], TRACKS[result_track(doc)]
-    kwargs = dict(ev["env_kwargs"])
-    collision = kwargs.pop("collision", None)
+    ev, track, env = doc["evaluation"], TRACKS[result_track(doc)], result_env(doc)
+    wanted = track.env_for(env.task) if track.offers(env.task) else track.env
     cards = all(run["policy"] not in ("random", "zero") for run in doc["runs"])
-    if kwargs and not cards and kwargs != {k: v for k, v in track.env_kwargs.items() if k != "collision"}:
+    if not cards and env.replace(collision=wanted.collision) != wanted:
         return None
     argv = ["dexbench", "eval", "--task", doc["task"]["family"], "--track", track.name]
     split = doc["task"]["split"]
@@ -243,8 +237,8 @@ def reproduce_command(name: str, doc: dict[str, Any]) -> str | None:
         argv += ["--episodes", str(ev["episodes_per_object"])]
     if ev["max_steps"] != track.max_steps:
         argv += ["--max-steps", str(ev["max_steps"])]
-    if collision is not None and collision != track.env_kwargs.get("collision"):
-        argv += ["--collision", collision]
+    if env.collision != wanted.collision:
+        argv += ["--collision", env.collision]
     argv += ["--method-name", doc["method"]["name"], "--out", f"{REPRODUCE_DIR}/{name}"]
     return f"mkdir -p {REPRODUCE_DIR}\n" + " ".join(shlex.quote(a) for a in argv)
 

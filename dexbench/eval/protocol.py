@@ -3,7 +3,7 @@
 A result names its protocol version; the bootstrap (method, level, replicates, seed) is the protocol's, not the
 submitter's, and validation checks it against :data:`PROTOCOLS`. A result also names its leaderboard track
 (:data:`TRACKS`, default :data:`DEFAULT_TRACK`): a track ranks the results evaluated with its episodes, steps
-and env settings (:func:`is_default_protocol`).
+and env settings (:meth:`Track.admits`).
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Any
 
+from dexbench.env_settings import EnvSettings
 from dexbench.objects import LITE_TRAIN_OBJECTS, SPLITS
 from dexbench.tasks import rotate
 
@@ -24,8 +25,6 @@ PROTOCOL_VERSION = 1
 DEFAULT_EPISODES = 5
 #: Control steps per episode (the env's time limit).
 DEFAULT_MAX_STEPS = 100
-#: The benchmark's env settings: ``gymnasium.make`` kwargs of every evaluation env.
-DEFAULT_ENV_KWARGS: dict[str, Any] = {"collision": "coacd"}
 #: Per protocol version: the bootstrap of every aggregate (rliable's stratified bootstrap over runs per object).
 PROTOCOLS: dict[int, dict[str, Any]] = {
     1: {
@@ -37,16 +36,18 @@ PROTOCOLS: dict[int, dict[str, Any]] = {
 BOOTSTRAP: dict[str, Any] = PROTOCOLS[PROTOCOL_VERSION]["bootstrap"]
 #: The Lite track's env-step budget per run (version 2; version 1 allowed 100,000).
 LITE_MAX_TRAINING_ENV_STEPS = 500_000
+#: The benchmark's env settings: every evaluation env's unless its track says otherwise (CoACD collision).
+DEFAULT_ENV = EnvSettings()
 #: The Lite track's version-1 env settings: the original's collision (convex hull of the whole mesh: no CoACD to
 #: prepare) and a short turn of 0.3-0.5 rad from yaw 0 (``rotate.EASY``), which a DDPG+HER learner solves within
 #: its budget, but which a random policy reaches at some step in a quarter of the episodes.
-LITE_ENV_KWARGS: dict[str, Any] = {"collision": "convex_hull", "config": rotate.EASY}
+LITE1_ENV = EnvSettings(task="rotate", collision="convex_hull", config=rotate.EASY)
 #: The Lite track's current env settings (version 2): a goal 0.4-0.8 rad either way from yaw 0
 #: (``rotate.EITHER_WAY``), on the original's collision.
-LITE2_ENV_KWARGS: dict[str, Any] = {"collision": "convex_hull", "config": rotate.EITHER_WAY}
+LITE2_ENV = EnvSettings(task="rotate", collision="convex_hull", config=rotate.EITHER_WAY)
 #: The original's geometry (every object one mesh geom, which MuJoCo collides by its convex hull), on which the
 #: paper's numbers were measured: the full protocol's episodes and steps on it are the ``hull`` track.
-HULL_ENV_KWARGS: dict[str, Any] = {"collision": "convex_hull"}
+HULL_ENV = EnvSettings(collision="convex_hull")
 
 
 @dataclass(frozen=True)
@@ -54,7 +55,7 @@ class TrackVersion:
     """A past definition of a track: its results are listed as superseded, never ranked."""
 
     version: int
-    env_kwargs: Mapping[str, Any]
+    env: EnvSettings
     max_training_env_steps: int | None
 
 
@@ -67,7 +68,8 @@ class Track:
         title: its heading on the leaderboard.
         version: its definition's version; changing any value below is a new version (``past`` keeps the old).
         episodes, max_steps: episodes per object and run, steps per episode.
-        env_kwargs: the ``gymnasium.make`` kwargs of every evaluation env (``collision``, ``config``).
+        env: the env settings of every evaluation env (its task: the family they are given for; on a track of
+            several families, :meth:`env_for` gives another family the same collision and defaults).
         tasks: the task families it ranks (``None``: every family).
         ranked_splits: the splits it ranks; ``train_split`` gives the tables' train column (generalisation gap).
         training_objects: the objects a ranked run may train on (``None``: any).
@@ -82,7 +84,7 @@ class Track:
     version: int
     episodes: int
     max_steps: int
-    env_kwargs: Mapping[str, Any]
+    env: EnvSettings
     tasks: tuple[str, ...] | None
     ranked_splits: tuple[str, ...]
     train_split: str
@@ -95,15 +97,21 @@ class Track:
         """Whether the track has a table for task ``family``."""
         return self.tasks is None or family in self.tasks
 
-    def admits(self, episodes: int, max_steps: int, env_kwargs: Mapping[str, Any]) -> bool:
-        """Whether an evaluation used the track's episodes, steps and env settings (its ranked table)."""
-        return episodes == self.episodes and max_steps == self.max_steps and dict(env_kwargs) == self.env_kwargs
+    def env_for(self, family: str, version: int | None = None) -> EnvSettings:
+        """The env settings of family ``family``'s evaluation envs (of past ``version``, else the current one)."""
+        env = self.env if version is None else next(p.env for p in self.past if p.version == version)
+        return env if family == env.task else env.replace(task=family)
 
-    def superseded_by(self, env_kwargs: Mapping[str, Any]) -> int | None:
-        """The past version whose env settings ``env_kwargs`` are (its results are superseded), else ``None``."""
-        if dict(env_kwargs) == self.env_kwargs:
+    def admits(self, episodes: int, max_steps: int, env: EnvSettings) -> bool:
+        """Whether an evaluation used the track's episodes, steps and env settings (its ranked table)."""
+        same = self.offers(env.task) and env == self.env_for(env.task)
+        return same and episodes == self.episodes and max_steps == self.max_steps
+
+    def superseded_by(self, env: EnvSettings) -> int | None:
+        """The past version whose env settings ``env`` are (its results are superseded), else ``None``."""
+        if not self.offers(env.task) or env == self.env_for(env.task):
             return None
-        return next((past.version for past in self.past if dict(env_kwargs) == past.env_kwargs), None)
+        return next((p.version for p in self.past if env == self.env_for(env.task, p.version)), None)
 
     def training_issues(self, training_objects: str | list[str], env_steps: list[int]) -> list[str]:
         """Why a method's declared training does not fit the track's rules (empty when it fits).
@@ -134,7 +142,7 @@ TRACKS: Mapping[str, Track] = MappingProxyType(
             2,
             DEFAULT_EPISODES,
             DEFAULT_MAX_STEPS,
-            DEFAULT_ENV_KWARGS,
+            DEFAULT_ENV,
             None,
             ("train", "test", "all"),
             "train",
@@ -148,7 +156,7 @@ TRACKS: Mapping[str, Track] = MappingProxyType(
             1,
             DEFAULT_EPISODES,
             DEFAULT_MAX_STEPS,
-            HULL_ENV_KWARGS,
+            HULL_ENV,
             None,
             ("train", "test", "all"),
             "train",
@@ -162,14 +170,14 @@ TRACKS: Mapping[str, Track] = MappingProxyType(
             2,
             DEFAULT_EPISODES,
             DEFAULT_MAX_STEPS,
-            LITE2_ENV_KWARGS,
+            LITE2_ENV,
             ("rotate",),
             ("test", "lite"),
             "lite",
             LITE_TRAIN_OBJECTS,
             LITE_MAX_TRAINING_ENV_STEPS,
             "4.1.0",
-            past=(TrackVersion(1, LITE_ENV_KWARGS, 100_000),),
+            past=(TrackVersion(1, LITE1_ENV, 100_000),),
         ),
     }
 )
@@ -201,30 +209,15 @@ def protocol_record(version: int = PROTOCOL_VERSION) -> dict[str, Any]:
     return copy.deepcopy({"version": version, **PROTOCOLS[version]})  # never hand out the protocol's own dicts
 
 
-def track_offers(track: str, family: str) -> bool:
-    """Whether ``track`` has a table for task ``family``."""
-    return TRACKS[track].offers(family)
-
-
-def track_for(env_kwargs: dict[str, Any], family: str) -> str:
-    """The track whose env settings are exactly ``env_kwargs`` (collision included) and that ranks ``family``.
+def track_for(env: EnvSettings) -> str:
+    """The track whose env settings (current or past) ``env`` are and that ranks its family.
 
     ``dexbench eval`` without ``--track`` puts a result in the track it was run on: a policy card of the
     original's geometry lands in ``hull``, not unranked in ``full``; one of a past track version's settings in that
     track (superseded). Settings of no track: :data:`DEFAULT_TRACK`.
     """
     for name, track in TRACKS.items():
-        settings = [dict(track.env_kwargs), *(dict(past.env_kwargs) for past in track.past)]
-        if env_kwargs in settings and track.offers(family):
+        versions = [None, *(past.version for past in track.past)]
+        if track.offers(env.task) and any(env == track.env_for(env.task, v) for v in versions):
             return name  # a past version's settings land there too, listed as superseded
     return DEFAULT_TRACK
-
-
-def training_issues(track: str, training_objects: str | list[str], env_steps: list[int]) -> list[str]:
-    """Why a method's declared training does not fit ``track``'s rules (:meth:`Track.training_issues`)."""
-    return TRACKS[track].training_issues(training_objects, env_steps)
-
-
-def is_default_protocol(episodes: int, max_steps: int, env_kwargs: dict[str, Any], track: str = DEFAULT_TRACK) -> bool:
-    """Whether an evaluation used the track's episodes, steps and env settings (:meth:`Track.admits`)."""
-    return TRACKS[track].admits(episodes, max_steps, env_kwargs)

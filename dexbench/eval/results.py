@@ -84,8 +84,7 @@ def _library_versions() -> dict[str, str]:
 
 def env_config(settings: EvalSettings) -> dict[str, Any]:
     """The effective task config of the evaluation envs (the task's config class with any ``config`` override)."""
-    config = get_task(settings.task).config_class.from_value(settings.env_kwargs.get("config"))
-    return json.loads(json.dumps(config.to_dict()))
+    return json.loads(json.dumps(settings.env.task_config.to_dict()))
 
 
 @dataclass(frozen=True)

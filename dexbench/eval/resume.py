@@ -57,8 +57,7 @@ def unit_problem(name: str, unit: Any, n_runs: int, objects: list[str], settings
         or not all(isinstance(e, float) and 0.0 <= e <= math.pi + 1e-9 for e in errors)
     ):
         return f"final_rotation_error must be {settings.episodes} angles in [0, pi]"
-    config = get_task(settings.task).config_class.from_value(settings.env_kwargs.get("config"))
-    successes = int(np.sum(get_task(settings.task).success(np.array(errors), config)))
+    successes = int(np.sum(get_task(settings.task).success(np.array(errors), settings.env.task_config)))
     if unit["successes"] != successes or unit["successes"] > unit["successes_any_step"]:
         return "success counts do not match the final errors"
     digest = unit["asset_sha256"]

@@ -29,7 +29,7 @@ from dexbench.eval.leaderboard import (
     table_key,
     verified,
 )
-from dexbench.eval.protocol import BOOTSTRAP, DEFAULT_TRACK, TRACKS, track_offers
+from dexbench.eval.protocol import BOOTSTRAP, DEFAULT_TRACK, TRACKS
 from dexbench.tasks import TASKS
 
 _MARKDOWN_SPECIALS = re.compile(r"([\\`*_\[\]|~])")
@@ -339,7 +339,7 @@ def build_sections(
     """
     entries_dir = Path(entries_dir) if entries_dir is not None else entries_folder(DEFAULT_ROOT)
     groups: dict[tuple[str, str], list[tuple[Path, dict[str, Any]]]] = {
-        (family, track): [] for family in TASKS for track in TRACKS if track_offers(track, family)
+        (family, track): [] for family in TASKS for track in TRACKS if TRACKS[track].offers(family)
     }
     docs = _entries(entries_dir)
     _check_no_duplicates(docs)

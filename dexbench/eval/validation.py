@@ -21,9 +21,10 @@ from typing import Any
 
 import numpy as np
 
+from dexbench.env_settings import EnvSettings
 from dexbench.eval.aggregates import compute_aggregates, object_summary
 from dexbench.eval.card import PolicyCardError, check_json_value, strict_json_loads
-from dexbench.eval.protocol import DEFAULT_TRACK, PROTOCOLS, TRACKS, episode_seeds, protocol_record, track_offers
+from dexbench.eval.protocol import DEFAULT_TRACK, PROTOCOLS, TRACKS, episode_seeds, protocol_record
 from dexbench.eval.schema import SCHEMA_VERSION, objects_sha256, result_schema
 from dexbench.objects import SPLITS, UnknownObjectError, get_object
 from dexbench.tasks import TASKS, TaskSpec
@@ -129,6 +130,11 @@ def result_task(doc: dict[str, Any]) -> TaskSpec | None:
     return TASKS.get(doc["task"]["family"])
 
 
+def result_env(doc: dict[str, Any]) -> EnvSettings:
+    """The env settings of a (schema-valid) result's evaluation envs; ``ValueError`` when they are not valid."""
+    return EnvSettings.from_kwargs(doc["evaluation"]["env_kwargs"], task=doc["task"]["family"])
+
+
 def result_track(doc: dict[str, Any]) -> str:
     """The leaderboard track a result names (:data:`~dexbench.eval.protocol.DEFAULT_TRACK` when it names none)."""
     return doc.get("track", DEFAULT_TRACK)
@@ -154,7 +160,7 @@ def rule_versions(doc: dict[str, Any]) -> list[Issue]:
         )
     if track not in TRACKS:
         issues.append(Issue("$.track", "known track", f"unknown track {track!r} (known: {list(TRACKS)})"))
-    elif task is not None and not track_offers(track, family):
+    elif task is not None and not TRACKS[track].offers(family):
         issues.append(
             Issue(
                 "$.track",
@@ -348,12 +354,9 @@ def rule_text(doc: dict[str, Any]) -> list[Issue]:
 
 def rule_env(doc: dict[str, Any]) -> list[Issue]:
     """Env kwargs an evaluation env takes (bounded), and ``env_config`` the one they give."""
-    from dexbench.eval.env_kwargs import check_env_kwargs
-
     ev, task = doc["evaluation"], result_task(doc)
     if task is None:
         return []
-    kwargs = {k: v for k, v in ev["env_kwargs"].items() if k != "collision"}
     if len(json.dumps(ev["env_kwargs"])) > MAX_ENV_KWARGS_CHARS:
         return [
             Issue(
@@ -363,10 +366,10 @@ def rule_env(doc: dict[str, Any]) -> list[Issue]:
             )
         ]
     try:
-        check_env_kwargs(kwargs, task.name)
+        env = result_env(doc)
     except ValueError as err:
         return [Issue("$.evaluation.env_kwargs", "env kwargs the harness can use", str(err)[:300])]
-    expected = json.loads(json.dumps(task.config_class.from_value(kwargs.get("config")).to_dict()))
+    expected = json.loads(json.dumps(env.task_config.to_dict()))
     if ev["env_config"] != expected:
         return [
             Issue(

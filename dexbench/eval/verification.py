@@ -99,17 +99,15 @@ def proof_issues(doc: dict[str, Any], root: str | Path) -> list[str]:
 
 def _settings(doc: dict[str, Any]) -> Any:
     from dexbench.eval.settings import EvalSettings
+    from dexbench.eval.validation import result_env
 
     ev = doc["evaluation"]
-    kwargs = dict(ev["env_kwargs"])
     return EvalSettings(
-        task=doc["task"]["family"],
         episodes=ev["episodes_per_object"],
         max_steps=ev["max_steps"],
-        collision=kwargs.pop("collision"),
+        env=result_env(doc),
         observation=doc["method"]["observation"],
         point_cloud=ev.get("point_cloud"),
-        env_kwargs=kwargs,
     )
 
 

@@ -150,17 +150,15 @@ _TRAINED_POLICY: list[Any] = []
 
 def _trained_rollout(name: str, settings: GallerySettings) -> dict[str, Any] | None:
     """One episode of the Lite vanilla reference on ``name`` (the track's env settings), or None without it."""
-    import gymnasium as gym
     from docgen_render import Camera, rollout_frames, webp_bytes
 
-    import dexbench
     from dexbench.eval.card import PolicyCard
     from dexbench.eval.policy import policy_loader
-    from dexbench.eval.protocol import LITE_ENV_KWARGS
+    from dexbench.eval.protocol import LITE1_ENV
 
     if not (TRAINED_CHECKPOINT / "model.zip").is_file():
         return None
-    env = gym.make(dexbench.env_id(name), **LITE_ENV_KWARGS)
+    env = LITE1_ENV.make(name)
     if not _TRAINED_POLICY:
         card = PolicyCard.read(TRAINED_CHECKPOINT / "dexbench_policy.json")
         _TRAINED_POLICY.append(

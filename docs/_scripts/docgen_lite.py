@@ -168,10 +168,11 @@ def _gain_figure(reference: dict[str, Any], name: str, geometry: dict[str, Any],
 
 def _chosen_candidate(floor: dict[str, Any]) -> str | None:
     """The candidate whose settings are the Lite track's current ones."""
+    from dexbench.env_settings import EnvSettings
     from dexbench.eval.protocol import TRACKS
 
-    wanted = dict(TRACKS["lite"].env_kwargs)
-    return next((name for name, row in floor.items() if row["env_kwargs"] == wanted), None)
+    wanted = TRACKS["lite"].env
+    return next((name for name, row in floor.items() if EnvSettings.from_kwargs(row["env_kwargs"]) == wanted), None)
 
 
 def gen_lite_pilot() -> None:
@@ -220,3 +221,37 @@ def gen_lite_pilot() -> None:
         "runs and episodes)."
     )
     _write(OUT / "lite_pilot.md", "\n".join(rows) + "\n\n" + note + "\n")
+    if chosen in headroom and "headroom" in headroom[chosen]:
+        _write(OUT / "lite_ceiling.md", _ceiling(headroom[chosen]))
+
+
+def _ceiling(doc: dict[str, Any]) -> str:
+    """The unranked ceiling rows: per headroom object, its own oracle's success beside vanilla multi-task's."""
+    import numpy as np
+
+    oracle = {n: sum((doc["oracle"][s].get(n, []) for s in doc["oracle"]), []) for n in doc["objects"]}
+    vanilla = {n: sum((doc["vanilla"][s][n] for s in doc["vanilla"]), []) for n in doc["objects"]}
+    runs = (len(doc["oracle"]), len(doc["vanilla"]))
+    rows = [
+        f"| held-out object | oracle on the object itself ({runs[0]} run) | vanilla multi-task ({runs[1]} runs) | "
+        "oracle minus vanilla |",
+        "|---|---|---|---|",
+    ]
+    for name in doc["objects"]:
+        o, v = float(np.mean(oracle[name])), float(np.mean(vanilla[name]))
+        rows.append(f"| {name.replace('_', ' ')} | {o:.2f} | {v:.2f} | {o - v:+.2f} |")
+    h = doc["headroom"]
+    rows.append(
+        f"| **mean of the {len(doc['objects'])}** | {np.mean([np.mean(oracle[n]) for n in doc['objects']]):.2f} | "
+        f"{np.mean([np.mean(vanilla[n]) for n in doc['objects']]):.2f} | **{h['margin']:+.3f}** "
+        f"[{h['ci'][0]:+.3f}, {h['ci'][1]:+.3f}] |"
+    )
+    note = (
+        f"Last-step success over {doc['episodes']} protocol-seeded episodes per object and run, "
+        f"{doc['env_steps']:,} env steps per run on the track's settings. **Unranked, outside the track's training "
+        "rules:** each oracle trains on the held-out object it is scored on. The interval is a bootstrap over "
+        "episodes within objects (2000 draws); "
+        "`python -m benchmarks.studies.lite_v2_headroom --candidate start0_either_0.4-0.8 --env-steps 500000 "
+        "--budget lite2 --vanilla-runs sweeps/lite2/runs --oracle-seeds 0`."
+    )
+    return "\n".join(rows) + "\n\n" + note + "\n"
