@@ -17,6 +17,7 @@ from typing import Any
 from baselines.configs import BUDGETS, CLOUD_KINDS, LITE_ENCODER, POINT_FEATURES
 from baselines.recipe import Recipe
 from dexbench.backends import BACKENDS
+from dexbench.hands import HANDS
 from dexbench_assets import COLLISION_MODES as COLLISIONS
 
 VARIANT_HELP = {
@@ -74,6 +75,7 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
         help="override the budget's replay storage: each episode in T + 1 slots (the original) or once",
     )
     p.add_argument("--easy", action="store_true", help="train on the task's easy preset (learning checks)")
+    p.add_argument("--hand", choices=tuple(HANDS), default="shadow", help="the robot hand (default: shadow)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--threads", type=_int_at_least(1, "--threads"), default=1, help="torch threads on a CPU")
     p.add_argument(
@@ -208,7 +210,7 @@ def _recipe(args: argparse.Namespace, n_objects: int) -> Recipe:
         "point_features": args.point_features,
         "original_replay": None if args.replay is None else args.replay == "original",
     }
-    return Recipe(args.budget, args.variant, n_objects, args.clean, args.easy, args.task, overrides)
+    return Recipe(args.budget, args.variant, n_objects, args.clean, args.easy, args.task, overrides, args.hand)
 
 
 def _objects(args: argparse.Namespace) -> tuple[str, ...]:

@@ -2,11 +2,11 @@
 
 A :class:`Recipe` is what a training run asks for: a budget (:data:`~baselines.configs.BUDGETS`), a variant, its
 number of training objects, ``clean`` (the original's quirks off, :data:`~baselines.configs.ORIGINAL_QUIRKS`),
-``easy`` (the task's easy preset, on a budget without env settings of its own) and field overrides (the flags of
-``dexbench train``, a sweep's ``total_env_steps``). ``dexbench train``, ``dexbench train encoder``, a sweep, its
-dry run and the rates all resolve through it, so the same request gives the same :class:`TrainConfig`,
-:class:`~dexbench.env_settings.EnvSettings` and ``EncoderConfig`` wherever it is made; an invalid combination is
-refused here, once, with a one-line ``ValueError``.
+``easy`` (the task's easy preset, on a budget without env settings of its own), field overrides (the flags of
+``dexbench train``, a sweep's ``total_env_steps``) and the hand. ``dexbench train``, ``dexbench train encoder``,
+a sweep, its dry run and the rates all resolve through it, so the same request gives the same
+:class:`TrainConfig`, :class:`~dexbench.env_settings.EnvSettings` and ``EncoderConfig`` wherever it is made; an
+invalid combination is refused here, once, with a one-line ``ValueError``.
 
 Order: the budget's config (sized to the run's objects), then ``clean``'s changes, then the overrides (a flag
 beats ``--clean``: ``--collision`` on ``paper --clean``).
@@ -36,6 +36,7 @@ class Recipe:
     easy: bool = False
     task: str = "rotate"
     overrides: Mapping[str, Any] = field(default_factory=dict)
+    hand: str = "shadow"
 
     def __post_init__(self) -> None:
         if self.budget not in BUDGETS:
@@ -86,10 +87,11 @@ class Recipe:
         return config
 
     def env(self) -> EnvSettings:
-        """The training envs' settings: the budget's (or the easy preset) on the config's collision."""
+        """The training envs' settings: the budget's (or the easy preset) on the config's collision and hand."""
         from baselines.train import training_env
 
-        return training_env(self.config(), self.task, easy_env(self.task) if self.easy else self.spec.env)
+        env = training_env(self.config(), self.task, easy_env(self.task) if self.easy else self.spec.env)
+        return env.replace(hand=self.hand)
 
     def encoder(self, **changes: Any) -> Any:
         """The encoder pre-training's ``EncoderConfig``: the budget's, at the run's clouds and points.

@@ -33,6 +33,7 @@ from typing import TYPE_CHECKING, Any
 
 from dexbench import presets
 from dexbench._version import __version__
+from dexbench.hands import HANDS
 from dexbench.layout import OBS_LAYOUT
 from dexbench.objects import (
     ALL_OBJECTS,
@@ -84,6 +85,7 @@ _LAZY = {
 __all__ = [
     "ALL_OBJECTS",
     "ENV_VERSION",
+    "HANDS",
     "OBJECTS",
     "OBS_LAYOUT",
     "SPLITS",

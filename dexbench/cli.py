@@ -22,6 +22,7 @@ from dexbench._version import __version__
 from dexbench.eval.card import OBSERVATIONS
 from dexbench.eval.protocol import DEFAULT_EPISODES, DEFAULT_MAX_STEPS, DEFAULT_TRACK, TRACKS
 from dexbench.eval.workers import DEFAULT_STEP_TIMEOUT, LOAD_TIMEOUT_FACTOR
+from dexbench.hands import HANDS
 from dexbench.objects import SPLITS
 from dexbench.tasks import DEFAULT_TASK, TASKS
 from dexbench_assets.params import COLLISION_MODES as COLLISIONS
@@ -294,6 +295,9 @@ def _add_eval_parser(sub: argparse._SubParsersAction) -> None:
         f"{DEFAULT_TASK}); a card that states its task is evaluated on that task only",
     )
     _add_selection(ev, default_split="test", collision=None)
+    ev.add_argument(
+        "--hand", choices=list(HANDS), default=None, help="the robot hand (default: the policy card's, else shadow)"
+    )
     ev.add_argument(
         "--track",
         choices=list(TRACKS),

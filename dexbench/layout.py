@@ -11,8 +11,10 @@ in this order; the docs table and the README are generated from it): iterate it 
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import NamedTuple
+from functools import cache
+from typing import Any, NamedTuple
 
 from dexbench.hands.shadow import SHADOW
 
@@ -92,6 +94,48 @@ OBS_LAYOUT = observation_layout(SHADOW.joints)
 
 #: Size of ``obs["observation"]``.
 OBS_DIM: int = OBS_LAYOUT[-1].stop
+
+
+@dataclass(frozen=True)
+class StateColumns:
+    """Where a layout's state blocks sit in ``obs["observation"]`` (the backends fill them from qpos / qvel)."""
+
+    hand_qpos: slice
+    hand_qvel: slice
+    object_qpos: slice
+    object_qvel: slice
+    object_quat: slice
+    dim: int
+
+
+def state_columns(layout: ObservationLayout = OBS_LAYOUT) -> StateColumns:
+    """The :class:`StateColumns` of ``layout``.
+
+    The object's position and quaternion, and its two velocities, are adjacent blocks, filled from its free
+    joint's qpos and qvel.
+    """
+    return StateColumns(
+        layout.hand_qpos.slice,
+        layout.hand_qvel.slice,
+        slice(layout.object_pos.start, layout.object_quat.stop),
+        slice(layout.object_linvel.start, layout.object_angvel.stop),
+        layout.object_quat.slice,
+        layout[-1].stop,
+    )
+
+
+@cache
+def _columns_of(joints: tuple[str, ...]) -> StateColumns:
+    return state_columns(observation_layout(joints))
+
+
+def hand_columns(sims: Iterable[Any]) -> StateColumns:
+    """The :class:`StateColumns` of the hand of ``sims`` (``ObjectSim`` values, all of one hand).
+
+    Without any: the default hand's.
+    """
+    first = next(iter(sims), None)
+    return _columns_of(first.object_model.hand.joints if first is not None else SHADOW.joints)
 
 
 def obs_slice(name: str) -> slice:

@@ -7,6 +7,8 @@ serves every spawn setting. Reset writes the object's free joint and moves the m
 
 from __future__ import annotations
 
+import warnings
+
 import mujoco
 import numpy as np
 
@@ -50,11 +52,38 @@ def _template_mjspec(hand: HandSpec) -> mujoco.MjSpec:
     mjspec.texturedir = str((folder / mjspec.texturedir).resolve())
     for name in hand.template_object_bodies:
         mjspec.delete(mjspec.body(name))
+    if hand.mount is not None:
+        body, pos = hand.mount
+        mjspec.body(body).pos = list(pos)
+    if hand.visual_class is not None and hand.optional_meshes():
+        _drop_visuals(mjspec, hand)
     # Size contact/constraint buffers from the arena instead of the template's fixed njmax/nconmax: objects
     # with many convex pieces make more contacts than the template's block.
     mjspec.nconmax = -1
     mjspec.njmax = -1
     return mjspec
+
+
+_SAID: set[str] = set()
+
+
+def _drop_visuals(mjspec: mujoco.MjSpec, hand: HandSpec) -> None:
+    """Leave out the visual-only geoms (and their meshes) of a model folder without its visual meshes."""
+    for geom in list(mjspec.geoms):
+        if geom.classname.name == hand.visual_class:
+            mjspec.delete(geom)
+    used = {g.meshname for g in mjspec.geoms if g.type == mujoco.mjtGeom.mjGEOM_MESH}
+    for mesh in list(mjspec.meshes):
+        if mesh.name not in used:
+            mjspec.delete(mesh)
+    if hand.name not in _SAID:
+        _SAID.add(hand.name)
+        missing = hand.optional_meshes()
+        warnings.warn(
+            f"the {hand.name} hand's model folder lacks its {len(missing)} visual meshes ({', '.join(missing[:3])}"
+            f"{', ...' if len(missing) > 3 else ''}): it renders its collision geometry; the physics is the same",
+            stacklevel=3,
+        )
 
 
 def _add_object_body(mjspec: mujoco.MjSpec, obj: ObjectGeometry, hull_names: list[str], hand: HandSpec) -> None:
@@ -127,8 +156,18 @@ def build_mjspec(obj: ObjectGeometry, hand: HandSpec = SHADOW) -> mujoco.MjSpec:
 
 
 def build_model(obj: ObjectGeometry, hand: HandSpec = SHADOW) -> mujoco.MjModel:
-    """Compile the scene for ``obj`` on ``hand``; see :func:`build_mjspec`."""
-    return build_mjspec(obj, hand).compile()
+    """Compile the scene for ``obj`` on ``hand``; see :func:`build_mjspec`.
+
+    A hand that rests at the zero action (``HandSpec.rest_at_zero_action``) gets its actuated joints' ``qpos0``
+    (what every reset starts from) at their actuators' range centres.
+    """
+    model = build_mjspec(obj, hand).compile()
+    if hand.rest_at_zero_action:
+        for name in hand.actuators:
+            actuator = model.actuator(name)
+            joint = model.joint(int(actuator.trnid[0]))
+            model.qpos0[joint.qposadr[0]] = float(np.mean(actuator.ctrlrange))
+    return model
 
 
 #: Named render cameras (``env.render(camera=name)``): free cameras as (look-at offset from the palm's object

@@ -6,6 +6,9 @@ http(s) URL. ``banana`` and ``stanford_bunny`` there are stand-ins whose checksu
 the tests opt in to them explicitly. Without the meshes the tests that need them are not run and the session
 fails with one line saying how to get them; the tests that need no mesh still run.
 
+Hand source: the LEAP hand's model comes from ``<repo>/../shared/hands/mujoco_menagerie`` (an offline copy of
+MuJoCo Menagerie's ``leap_hand/`` without its visual meshes) unless ``DEXBENCH_HAND_SOURCE`` names another.
+
 Cache: unless the caller sets ``DEXBENCH_HOME`` (CI sets one per run; a developer may point it at a warm
 shared cache), every test session gets a fresh temporary ``DEXBENCH_HOME`` that is deleted when the session
 ends, so no test run sees assets a previous run left behind.
@@ -34,8 +37,12 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED_MESHES = REPO.parent / "shared" / "objects" / "meshes"
+#: The offline copy of MuJoCo Menagerie's hand models (the LEAP hand) beside the checkout.
+SHARED_HANDS = REPO.parent / "shared" / "hands" / "mujoco_menagerie"
 
 os.environ.setdefault("DEXBENCH_ASSET_SOURCE", str(SHARED_MESHES))
+if SHARED_HANDS.is_dir():
+    os.environ.setdefault("DEXBENCH_HAND_SOURCE", str(SHARED_HANDS))
 os.environ.setdefault("DEXBENCH_ALLOW_UNVERIFIED", "banana,stanford_bunny")
 os.environ.setdefault("MUJOCO_GL", "egl")
 

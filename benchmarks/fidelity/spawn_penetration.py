@@ -1,7 +1,7 @@
 """Spawn pose: hand-object penetration at the original spawn vs dexbench's, over the 114 objects.
 
 Usage: ``python -m benchmarks.fidelity.spawn_penetration [--yaws 36] [--objects NAME ...] [--per-object]
-[--after-reset SEEDS]``.
+[--after-reset SEEDS [--hand leap]]``.
 
 The original engine's figure is the committed table ``results/original_engine.json``: mujoco 2.3.7 compiling
 geometry-dex's own XMLs, the object at its XML pose turned by 36 yaws (``python -m
@@ -16,9 +16,10 @@ hand model, and the deepest hand-object contact is read after ``mj_forward`` at 
 (the nominal position, before the N(0, 5 mm) noise). dexbench: the same measurement at its nominal spawn (centre of
 mass above the palm, before ``_place_object`` lifts anything deeper than ``max_penetration``).
 
-``--after-reset SEEDS``: instead, dexbench's penetration in the state ``reset`` returns (after placement, the
-settle steps and the acceptance check), for both task families and seeds ``0..SEEDS-1``, counting the attempts
-the acceptance rejects.
+``--after-reset SEEDS``: instead, dexbench's reset contract on ``--hand`` (default ``shadow``): the penetration
+in the state ``reset`` returns (after placement, the settle steps and the acceptance check), for both task
+families and seeds ``0..SEEDS-1``, the attempts the acceptance rejects (a drop during the settle, a deep rest),
+the most attempts one reset took, and the resets that ran out of attempts (``ResetError``).
 """
 
 from __future__ import annotations
@@ -106,10 +107,10 @@ def summary(rows: dict[str, dict[str, float]]) -> list[str]:
     ]
 
 
-def after_reset(names: list[str], seeds: int, collision: str) -> list[str]:
-    """dexbench's penetration after ``reset`` (both task families, ``seeds`` seeds per object): summary lines."""
+def after_reset(names: list[str], seeds: int, collision: str, hand: str = "shadow") -> list[str]:
+    """dexbench's reset contract on ``hand`` (both task families, ``seeds`` seeds per object): summary lines."""
     from dexbench.envs import reset_stages as stages
-    from dexbench.envs.hand_env import DexHandEnv
+    from dexbench.envs.hand_env import DexHandEnv, ResetError
 
     accept, calls = stages.settled, [0, 0]
 
@@ -124,18 +125,27 @@ def after_reset(names: list[str], seeds: int, collision: str) -> list[str]:
         for task in ("rotate", "reorient"):
             depth: dict[str, float] = {}
             calls[:] = [0, 0]
+            failed, most = [], (0, "")
             for name in names:
-                env = DexHandEnv(name, collision=collision, task=task)
+                env = DexHandEnv(name, collision=collision, task=task, hand=hand)
                 for seed in range(seeds):
-                    env.reset(seed=seed)
+                    before = calls[0]
+                    try:
+                        env.reset(seed=seed)
+                    except ResetError:
+                        failed.append(f"{name}/{seed}")
+                        continue
+                    most = max(most, (calls[0] - before, f"{name}/{seed}"))
                     depth[f"{name}/{seed}"] = stages.penetration_depth(env.data, env.object_indices.geoms)
                 env.close()
             values = np.array(list(depth.values()))
             worst = max(depth, key=depth.get)
+            shown = f" ({', '.join(failed[:5])})" if failed else ""
             lines.append(
-                f"{task}: {values.size} resets, after reset > 1 mm {int((values > 0.001).sum())},"
+                f"{hand} {task}: {values.size + len(failed)} resets, after reset > 1 mm {int((values > 0.001).sum())},"
                 f" > 0.8 mm {int((values > 0.0008).sum())}, max {values.max() * 1e3:.3f} mm ({worst});"
-                f" attempts rejected by the resting-penetration check {calls[1]} of {calls[0]}"
+                f" attempts rejected (dropped, or resting too deep) {calls[1]} of {calls[0]}, at most {most[0]} for"
+                f" one reset ({most[1]}); out of attempts {len(failed)}{shown}"
             )
     finally:
         stages.settled = accept
@@ -156,12 +166,13 @@ def main() -> None:
     )
     parser.add_argument("--per-object", action="store_true")
     parser.add_argument("--after-reset", type=int, metavar="SEEDS", help="measure the state reset returns instead")
+    parser.add_argument("--hand", default="shadow", help="the hand of --after-reset (dexbench.HANDS)")
     args = parser.parse_args()
     unknown = sorted(set(args.objects) - set(entries))
     if unknown or args.yaws < 1:
         parser.error(f"unknown objects {unknown}" if unknown else "--yaws must be >= 1")
     if args.after_reset:
-        print("\n".join(after_reset(args.objects, args.after_reset, args.collision)))
+        print("\n".join(after_reset(args.objects, args.after_reset, args.collision, args.hand)))
         return
     yaws = np.linspace(-math.pi, math.pi, args.yaws, endpoint=False)
     rows = {name: measure_object(name, entries[name], yaws, args.collision) for name in args.objects}

@@ -129,6 +129,8 @@ def _settings_on(track: str, args: argparse.Namespace, card: PolicyCard | None) 
     env = (card.env if card else spec.env_for(task)).replace(task=task)
     if args.collision is not None:
         env = env.replace(collision=args.collision)
+    if getattr(args, "hand", None) is not None:
+        env = env.replace(hand=args.hand)
     settings = EvalSettings.for_track(spec, task, env=env)
     if card:
         settings = settings.replace(observation=card.observation, point_cloud=card.point_cloud)
@@ -301,6 +303,8 @@ def _sources(args: argparse.Namespace, card: PolicyCard | None) -> dict[str, str
         "max_steps": "from --max-steps" if args.max_steps is not None else fallback,
         "env_kwargs.collision": "from --collision" if args.collision is not None else fallback,
     }
+    if getattr(args, "hand", None) is not None:
+        out["env_kwargs.hand"] = "from --hand"
     for key in card.env_kwargs if card else ():
         out.setdefault(f"env_kwargs.{key}", "from the policy card")
     return out

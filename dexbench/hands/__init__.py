@@ -3,20 +3,20 @@
 A spec is everything the scene, the spaces, the spawn frame and the observation layout read of a hand.
 
 Adding a hand is its spec module (``dexbench/hands/<name>.py``: one :class:`HandSpec` value) and its model
-source (the MJCF scene and meshes it locates), plus one line in :data:`HANDS`. Today the batched vector
-backends build the Shadow hand's observation only, so a second hand is a single-env hand until they read the
-spec's layout too.
+source (the MJCF scene and meshes it locates), plus one line in :data:`HANDS`: ``shadow`` (gymnasium-robotics'
+model) and ``leap`` (MuJoCo Menagerie's, fetched and verified by :mod:`dexbench_assets.hand_source`).
 """
 
 from __future__ import annotations
 
 from types import MappingProxyType
 
+from dexbench.hands.leap import LEAP
 from dexbench.hands.shadow import SHADOW
 from dexbench.hands.spec import HandSpec
 
 #: The hands by name.
-HANDS: MappingProxyType[str, HandSpec] = MappingProxyType({SHADOW.name: SHADOW})
+HANDS: MappingProxyType[str, HandSpec] = MappingProxyType({SHADOW.name: SHADOW, LEAP.name: LEAP})
 #: The hand of every id and result unless stated otherwise.
 DEFAULT_HAND = "shadow"
 

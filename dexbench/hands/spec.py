@@ -22,6 +22,13 @@ class HandSpec:
         object_xy: the object's nominal (x, y) above the palm, world frame.
         palm_surface_z: world z of the palm's upper surface under ``object_xy`` (objects spawn above it).
         goal_marker_offset: offset of the translucent goal copy from the object's nominal position.
+        mount: ``(body, pos)``: the hand's root body is placed at ``pos`` (world) in our scene (``None``: where
+            the template puts it).
+        visual_class: the default class of the model's visual-only geoms; when its meshes are missing (an
+            offline copy without them) those geoms are left out, said once: the physics is the same.
+        optional_meshes: returns the visual mesh files the model folder lacks (empty: complete).
+        rest_at_zero_action: every reset starts the hand at the zero action's pose (its actuators' range centres)
+            instead of the model's ``qpos0``, so the settle holds the hand still under the object.
     """
 
     name: str
@@ -34,6 +41,10 @@ class HandSpec:
     object_xy: tuple[float, float]
     palm_surface_z: float
     goal_marker_offset: tuple[float, float, float]
+    mount: tuple[str, tuple[float, float, float]] | None = None
+    visual_class: str | None = None
+    optional_meshes: Callable[[], tuple[str, ...]] = tuple
+    rest_at_zero_action: bool = False
 
     @property
     def action_dim(self) -> int:

@@ -24,12 +24,13 @@ from dexbench.checks import is_int
 from dexbench.envs.hand_env import check_registered, check_render_args
 from dexbench.envs.multi import OBJECT_SAMPLINGS, ObjectSampling
 from dexbench.geometry import CollisionMode, check_collision_mode, prepare_geometries
+from dexbench.hands import DEFAULT_HAND, get_hand
+from dexbench.layout import observation_layout
 from dexbench.objects import get_object, objects_of
 from dexbench.rotations import quat_angle
 from dexbench.scene_cache import ObjectSim, object_sim
 from dexbench.tasks import DEFAULT_TASK, TaskSpec, get_task
 from dexbench.tasks.base import (
-    ACTION_DIM,
     RESET_OPTIONS,
     RewardType,
     TaskConfig,
@@ -59,7 +60,7 @@ class DexHandVectorEnv(VectorEnv):
             every reset draws each sub-env's object as ``DexHandMultiEnv`` does (its own RNG).
         object_sampling: with ``objects``: ``"uniform"`` or ``"round_robin"`` (per sub-env, restarting at the
             first object when that sub-env gets a seed).
-        task, collision, reward_type, config, render_mode, width, height: as :class:`DexHandEnv`.
+        task, collision, reward_type, config, render_mode, width, height, hand: as :class:`DexHandEnv`.
         max_episode_steps: steps after which a sub-env's episode is truncated (default: the task's episode
             length; ``None``: never).
         nthread: threads (default: all CPUs, at most N); results do not depend on it. On ``cpu``: each object
@@ -106,9 +107,11 @@ class DexHandVectorEnv(VectorEnv):
         task: str | TaskSpec = DEFAULT_TASK,
         backend: str = DEFAULT_BACKEND,
         backend_options: Mapping[str, Any] | None = None,
+        hand: str = DEFAULT_HAND,
         _registered: Mapping[str, Any] | None = None,
     ) -> None:
         self.task = get_task(task)
+        self.hand = get_hand(hand)
         actual = {"object_name": object_name, "objects": objects, "task": self.task.name, "version": self.task.version}
         instead = f"DexHandVectorEnv(num_envs, object_name=..., objects=..., task={self.task.name!r})"
         check_registered(_registered, {k: v for k, v in actual.items() if v is not None}, instead)
@@ -132,8 +135,8 @@ class DexHandVectorEnv(VectorEnv):
         self._sims: dict[str, ObjectSim] = {}
         for name in self._fixed or self.objects[:1]:
             self._sim(name)  # fixed objects compile up front (bad assets fail here); a pool's on first draw
-        self.single_observation_space = observation_space()
-        self.single_action_space = action_space()
+        self.single_observation_space = observation_space(observation_layout(self.hand.joints)[-1].stop)
+        self.single_action_space = action_space(self.hand.action_dim)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.backend: SimBackend = self._make_backend(backend, nthread, backend_options)
@@ -180,7 +183,7 @@ class DexHandVectorEnv(VectorEnv):
     def _sim(self, name: str) -> ObjectSim:
         sim = self._sims.get(name)
         if sim is None:
-            sim = object_sim(name, self.collision, self.config.spawn_clearance)
+            sim = object_sim(name, self.collision, self.config.spawn_clearance, hand=self.hand)
             hand = next(iter(self._sims.values()), sim)
             same = sim.slices == hand.slices and np.array_equal(sim.ctrl_center, hand.ctrl_center)
             if not (same and np.array_equal(sim.ctrl_half, hand.ctrl_half)):
@@ -263,7 +266,7 @@ class DexHandVectorEnv(VectorEnv):
         """Step every sub-env (``NextStep``: the ones whose episode ended are reset instead)."""
         if self.closed:
             raise RuntimeError(f"step() on a closed {type(self).__name__}")
-        a = actions_of(actions, self.num_envs, ACTION_DIM)
+        a = actions_of(actions, self.num_envs, self.hand.action_dim)
         if not self._started.all():
             raise RuntimeError(f"sub-envs {np.flatnonzero(~self._started).tolist()} were never reset: call reset()")
         if self.autoreset_mode == AutoresetMode.DISABLED and self._autoreset.any():

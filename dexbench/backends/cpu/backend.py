@@ -13,18 +13,13 @@ from dexbench.backends.cpu import batches
 from dexbench.backends.cpu.batched_reset import reset_rows
 from dexbench.backends.cpu.batches import BatchSet, copy_rows
 from dexbench.backends.cpu.lanes import Lanes, Mapper
-from dexbench.layout import OBS_DIM, OBS_LAYOUT
+from dexbench.layout import hand_columns
 from dexbench.scene_cache import ObjectSim
 from dexbench.tasks.base import TaskConfig, TaskSpec
 
 #: One unit of lane work: an object, its sub-envs to reset, its sub-envs to step (sorted ids).
 WorkItem = tuple[str, np.ndarray, np.ndarray]
 _NO_ROWS = np.zeros(0, dtype=np.int32)
-#: Observation columns filled from each state slice (the single env concatenates them in this order).
-HAND_QPOS = OBS_LAYOUT.hand_qpos.slice
-HAND_QVEL = OBS_LAYOUT.hand_qvel.slice
-OBJECT_QPOS = slice(OBS_LAYOUT.object_pos.start, OBS_LAYOUT.object_quat.stop)
-OBJECT_QVEL = slice(OBS_LAYOUT.object_linvel.start, OBS_LAYOUT.object_angvel.stop)
 
 
 class CpuBackend:
@@ -102,7 +97,7 @@ class CpuBackend:
             copy_rows(ob.ctrl, ctrl, group if every else group[rows[group]])
 
     def observe(self) -> tuple[dict[str, np.ndarray], np.ndarray]:
-        """Fresh observation arrays of every sub-env (``OBS_LAYOUT`` order) and each object's COM height.
+        """Fresh observation arrays of every sub-env (the hand's layout order) and each object's COM height.
 
         Every scene has the hand's layout (same state slices; the vector env checks it when it loads an
         object), so each object's batch contributes its rows with three gathers and the columns are assembled
@@ -115,13 +110,14 @@ class CpuBackend:
         else:
             qpos, qvel, height = self._gather_rows(groups)
         parts = next(iter(self.batches.batches.values())).sim.slices if self.batches.batches else None
-        observation = np.zeros((n, OBS_DIM))
+        c = hand_columns(ob.sim for ob in self.batches.batches.values())
+        observation = np.zeros((n, c.dim))
         if parts is not None:
-            observation[:, HAND_QPOS] = qpos[:, parts.hand_qpos]
-            observation[:, HAND_QVEL] = qvel[:, parts.hand_qvel]
-            observation[:, OBJECT_QPOS] = qpos[:, parts.object_qpos]
-            observation[:, OBJECT_QVEL] = qvel[:, parts.object_qvel]
-        quat = observation[:, OBS_LAYOUT.object_quat.slice].copy()
+            observation[:, c.hand_qpos] = qpos[:, parts.hand_qpos]
+            observation[:, c.hand_qvel] = qvel[:, parts.hand_qvel]
+            observation[:, c.object_qpos] = qpos[:, parts.object_qpos]
+            observation[:, c.object_qvel] = qvel[:, parts.object_qvel]
+        quat = observation[:, c.object_quat].copy()
         return {"observation": observation, "achieved_goal": quat, "desired_goal": self.goals.copy()}, height
 
     def _gather_rows(self, groups: dict[str, np.ndarray]) -> tuple[np.ndarray, ...]:

@@ -26,7 +26,7 @@ from dexbench.backends.warp.model import WORLD_FIELDS, WorldModel
 from dexbench.backends.warp.options import positive_int, resolve
 from dexbench.envs import reset_stages as stages
 from dexbench.envs.hand_env import reset_error
-from dexbench.layout import OBS_DIM, OBS_LAYOUT
+from dexbench.layout import hand_columns
 from dexbench.scene_cache import ObjectSim
 from dexbench.tasks.base import TaskConfig, TaskSpec
 
@@ -47,10 +47,6 @@ OVERFLOW_FIELDS = {
     int(mjw.OverflowType.NEFC): "njmax",
     int(mjw.OverflowType.NJMAX_NNZ): "njmax",
 }
-HAND_QPOS = OBS_LAYOUT.hand_qpos.slice
-HAND_QVEL = OBS_LAYOUT.hand_qvel.slice
-OBJECT_QPOS = slice(OBS_LAYOUT.object_pos.start, OBS_LAYOUT.object_quat.stop)
-OBJECT_QVEL = slice(OBS_LAYOUT.object_linvel.start, OBS_LAYOUT.object_angvel.stop)
 
 
 class BufferOverflow(RuntimeError):
@@ -388,20 +384,20 @@ class WarpBackend:
 
     # ------------------------------------------------------------------------------------------ observe
     def observe(self) -> tuple[dict[str, np.ndarray], np.ndarray]:
-        """Observation arrays of every sub-env (``OBS_LAYOUT`` order, float64 from the device's float32)."""
-        n = self.num_envs
-        observation, height = np.zeros((n, OBS_DIM)), np.zeros(n)
+        """Observation arrays of every sub-env (the hand's layout order, float64 from the device's float32)."""
+        n, c = self.num_envs, hand_columns(self._sims.values())
+        observation, height = np.zeros((n, c.dim)), np.zeros(n)
         if self.d is not None and self._sims:
             parts = next(iter(self._sims.values())).slices
             qpos = self.d.qpos.numpy().astype(np.float64)
             qvel = self.d.qvel.numpy().astype(np.float64)
-            observation[:, HAND_QPOS] = qpos[:, parts.hand_qpos]
-            observation[:, HAND_QVEL] = qvel[:, parts.hand_qvel]
-            observation[:, OBJECT_QPOS] = qpos[:, parts.object_qpos]
-            observation[:, OBJECT_QVEL] = qvel[:, parts.object_qvel]
+            observation[:, c.hand_qpos] = qpos[:, parts.hand_qpos]
+            observation[:, c.hand_qvel] = qvel[:, parts.hand_qvel]
+            observation[:, c.object_qpos] = qpos[:, parts.object_qpos]
+            observation[:, c.object_qvel] = qvel[:, parts.object_qvel]
             height = np.where(self._started, qpos[:, parts.object_qpos.start + 2], 0.0)
             observation[~self._started] = 0.0
-        quat = observation[:, OBS_LAYOUT.object_quat.slice].copy()
+        quat = observation[:, c.object_quat].copy()
         return {"observation": observation, "achieved_goal": quat, "desired_goal": self.goals.copy()}, height
 
     def observe_torch(self) -> dict[str, Any]:
@@ -409,23 +405,24 @@ class WarpBackend:
         observation = self.observation_torch()
         with wp.ScopedDevice(self.device):
             goals = wp.to_torch(wp.array(self.goals.astype(np.float32)))
-        quat = observation[:, OBS_LAYOUT.object_quat.slice]
+        quat = observation[:, hand_columns(self._sims.values()).object_quat]
         return {"observation": observation, "achieved_goal": quat, "desired_goal": goals}
 
     def observation_torch(self) -> Any:
-        """The ``observation`` array (N, 61) as a float32 torch tensor on the device: one gather, no host copy."""
+        """The ``observation`` array (N, obs dim) as a float32 torch tensor on the device: one gather, no host copy."""
+        c = hand_columns(self._sims.values())
         if self._columns is None:
             parts = next(iter(self._sims.values())).slices
             nq = self.world.model.nq
-            columns = np.zeros(OBS_DIM, dtype=np.int32)
-            columns[HAND_QPOS] = np.arange(parts.hand_qpos.start, parts.hand_qpos.stop)
-            columns[HAND_QVEL] = nq + np.arange(parts.hand_qvel.start, parts.hand_qvel.stop)
-            columns[OBJECT_QPOS] = np.arange(parts.object_qpos.start, parts.object_qpos.stop)
-            columns[OBJECT_QVEL] = nq + np.arange(parts.object_qvel.start, parts.object_qvel.stop)
+            columns = np.zeros(c.dim, dtype=np.int32)
+            columns[c.hand_qpos] = np.arange(parts.hand_qpos.start, parts.hand_qpos.stop)
+            columns[c.hand_qvel] = nq + np.arange(parts.hand_qvel.start, parts.hand_qvel.stop)
+            columns[c.object_qpos] = np.arange(parts.object_qpos.start, parts.object_qpos.stop)
+            columns[c.object_qvel] = nq + np.arange(parts.object_qvel.start, parts.object_qvel.stop)
             with wp.ScopedDevice(self.device):
                 self._columns = wp.array(columns)
         with wp.ScopedDevice(self.device):
-            out = wp.empty((self.num_envs, OBS_DIM), dtype=float)
+            out = wp.empty((self.num_envs, c.dim), dtype=float)
             wp.launch(
                 kernels.gather_columns, dim=out.shape, inputs=[self.d.qpos, self.d.qvel, self._columns], outputs=[out]
             )
