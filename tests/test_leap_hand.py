@@ -15,6 +15,7 @@ import dexbench
 from dexbench.env_settings import EnvSettings
 from dexbench.hands import HANDS, get_hand
 from dexbench.hands import leap as leap_module
+from dexbench.tasks import rotate
 from dexbench_assets.errors import ChecksumMismatchError, MissingSourceError
 from dexbench_assets.hand_source import hand_folder
 
@@ -73,17 +74,19 @@ def test_every_task_makes_steps_and_batches_on_every_hand(task, name, hand):
         e.close()
 
 
+def _trace(seed: int, steps: int) -> tuple[np.ndarray, int]:
+    """The observations of a seeded random-action episode on the LEAP hand, and its scene's geom count."""
+    env = gym.make("DexRotate-mug-v2", hand="leap", collision="convex_hull")
+    obs, _ = env.reset(seed=seed)
+    env.action_space.seed(seed)
+    out = [obs["observation"]]
+    for _ in range(steps):
+        out.append(env.step(env.action_space.sample())[0]["observation"])
+    return np.stack(out), env.unwrapped.model.ngeom
+
+
 def test_seeded_determinism_on_leap():
-    runs = []
-    for _ in range(2):
-        env = gym.make("DexRotate-mug-v2", hand="leap", collision="convex_hull")
-        obs, _ = env.reset(seed=7)
-        env.action_space.seed(7)
-        trace = [obs["observation"]]
-        for _ in range(20):
-            trace.append(env.step(env.action_space.sample())[0]["observation"])
-        runs.append(np.stack(trace))
-    np.testing.assert_array_equal(*runs)
+    np.testing.assert_array_equal(_trace(7, 20)[0], _trace(7, 20)[0])
 
 
 def test_the_hands_mass_and_inertia_are_the_models():
@@ -117,13 +120,7 @@ def test_visual_meshes_change_the_look_not_the_physics(tmp_path, monkeypatch):
     from dexbench import scene, scene_cache
 
     def trajectory() -> tuple[np.ndarray, int]:
-        env = gym.make("DexRotate-mug-v2", hand="leap", collision="convex_hull")
-        obs, _ = env.reset(seed=2)
-        env.action_space.seed(2)
-        out = [obs["observation"]]
-        for _ in range(15):
-            out.append(env.step(env.action_space.sample())[0]["observation"])
-        return np.stack(out), env.unwrapped.model.ngeom
+        return _trace(2, 15)
 
     def fresh(source: Path) -> None:
         monkeypatch.setenv("DEXBENCH_HAND_SOURCE", str(source))
@@ -172,3 +169,40 @@ def test_results_and_settings_record_the_hand():
     assert track_for(leap) == "full" and not TRACKS["hull"].admits(5, 100, leap)  # the tracks are the Shadow hand's
     (record,) = evaluate("zero", ["cube"], EvalSettings(episodes=1, max_steps=3, env=leap))
     assert record["env_id"] == "DexRotate-cube-v2" and len(record["runs"][0]["final_rotation_error"]) == 1
+
+
+def test_the_clis_take_the_hand(tmp_path, capsys):
+    """``dexbench eval --hand leap`` records the hand (unranked: the tracks are the Shadow hand's); ``dexbench
+    train --hand leap`` resolves a LEAP recipe."""
+    import json
+
+    from dexbench.cli import main
+
+    out = tmp_path / "r.json"
+    argv = ["eval", "--policy", "zero", "--objects", "cube", "--collision", "convex_hull", "--hand", "leap"]
+    assert main([*argv, "--episodes", "1", "--max-steps", "2", "--quiet", "--out", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    assert doc["evaluation"]["env_kwargs"] == {"collision": "convex_hull", "hand": "leap"}
+    assert "hand=leap from --hand" in capsys.readouterr().err
+    pytest.importorskip("stable_baselines3")
+    from baselines.cli import _objects, _recipe
+    from dexbench.cli import build_parser
+
+    args = build_parser().parse_args(["train", "multitask", "--budget", "lite2", "--hand", "leap"])
+    assert _recipe(args, len(_objects(args))).env() == EnvSettings(
+        collision="convex_hull", config=rotate.EITHER_WAY, hand="leap"
+    )
+
+
+def test_the_leaderboard_has_a_table_per_hand():
+    """The committed LEAP references sit in their own sub-table of the hull track, unranked; the Shadow rows stay."""
+    from dexbench.eval.leaderboard import is_ranked
+    from dexbench.eval.tables import build_sections
+    from dexbench.eval.validation import load_result, result_env
+
+    root = Path(__file__).resolve().parents[1] / "leaderboard" / "entries"
+    leap = [p for p in root.glob("*.json") if result_env(load_result(p)).hand == "leap"]
+    assert len(leap) >= 4 and not any(is_ranked(load_result(p)) for p in leap)
+    body = {key: text for key, _, text in build_sections(root)}[("rotate", "hull")]
+    shadow, _, leap_part = body.partition("### LEAP hand")
+    assert "| 1 | random |" in shadow and all(p.name in leap_part for p in leap) and "random (LEAP hand)" in leap_part

@@ -30,6 +30,8 @@ from dexbench.eval.leaderboard import (
     verified,
 )
 from dexbench.eval.protocol import BOOTSTRAP, DEFAULT_TRACK, TRACKS
+from dexbench.eval.validation import result_env
+from dexbench.hands import DEFAULT_HAND, get_hand
 from dexbench.tasks import TASKS
 
 _MARKDOWN_SPECIALS = re.compile(r"([\\`*_\[\]|~])")
@@ -306,6 +308,29 @@ def reading(track: str, rows: list[dict[str, Any]], others: int) -> str:
 def _section_body(
     family: str, track: str, docs: list[tuple[Path, dict[str, Any]]], repository: Path, note: str = ""
 ) -> str:
+    """A task x track section: its tables for the default hand, then one sub-section per other hand."""
+    by_hand: dict[str, list[tuple[Path, dict[str, Any]]]] = {}
+    for path, doc in docs:
+        by_hand.setdefault(result_env(doc).hand, []).append((path, doc))
+    text = _hand_tables(family, track, by_hand.pop(DEFAULT_HAND, []), repository, note)
+    for hand, found in sorted(by_hand.items()):
+        text += (
+            f"\n### {get_hand(hand).title}\n\nThe track ranks the {get_hand(DEFAULT_HAND).title.split(' (')[0]}; "
+            f"these {len(found)} result(s) on another hand are listed for the record, beside the ranked ones above "
+            "(their settings differ only where the list under the table says).\n\n"
+        )
+        text += _hand_tables(family, track, found, repository, reading_text=False)
+    return text
+
+
+def _hand_tables(
+    family: str,
+    track: str,
+    docs: list[tuple[Path, dict[str, Any]]],
+    repository: Path,
+    note: str = "",
+    reading_text: bool = True,
+) -> str:
     if not docs:
         return f"No entries yet for the {family} task on the {track} track.\n" + (f"\n{note}\n" if note else "")
     ranked = [(p, d) for p, d in docs if verified(d, repository)]
@@ -313,7 +338,8 @@ def _section_body(
     unranked = [(p, d) for p, d in docs if not is_ranked(d)]
     notes = engine_notes(docs)
     rows = _group_methods(ranked)
-    text = reading(track, rows, len(self_reported) + len(unranked)) + (f"{note}\n\n" if note else "")
+    text = reading(track, rows, len(self_reported) + len(unranked)) if reading_text else ""
+    text += f"{note}\n\n" if note else ""
     if ranked:
         text += RANKED_HEADER
         text += "".join(_ranked_row(rank, row, notes, track) for rank, row in enumerate(rows, start=1))

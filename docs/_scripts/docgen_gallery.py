@@ -86,7 +86,7 @@ def gen_gallery(settings: GallerySettings) -> dict[str, dict[str, Any]]:
     for split, split_names in shown.items():
         _write(OUT / f"gallery_{split}.md", _split_header(split, settings) + _grid(split_names, settings))
     gen_object_pages(facts, settings)
-    _write(OUT / "landing_rollout.md", _landing(facts.get(LANDING_OBJECT, {}), settings))
+    _write(OUT / "landing_rollout.md", _landing(facts.get(LANDING_OBJECT, {}), settings, _leap_rollout(settings)))
     n_roll = max(1, len(with_rollout))
     _write(
         OUT / "gallery_timing.md",
@@ -228,14 +228,51 @@ def _split_header(split: str, settings: GallerySettings) -> str:
     )
 
 
-def _landing(facts: dict[str, Any], settings: GallerySettings) -> str:
-    """The landing page's rollout figure."""
+#: The LEAP hand's camera: its palm is at the world origin, fingers along +x.
+LEAP_VIEW = (-0.02, 0.03, 0.17), 0.42, 150.0, -30.0
+
+
+def _leap_rollout(settings: GallerySettings) -> str | None:
+    """The landing object's random rollout on the LEAP hand (its collision geometry without the visual meshes)."""
+    import warnings
+
+    import gymnasium as gym
+    from docgen_render import Camera, View, rollout_frames, webp_bytes
+
+    lookat, distance, azimuth, elevation = LEAP_VIEW
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="the leap hand's model folder lacks")
+        env = gym.make(f"DexRotate-{LANDING_OBJECT}-v2", collision=settings.collision, hand="leap")
+        env.reset(seed=ROLLOUT_SEED)
+    camera = Camera(
+        env.unwrapped.model, env.unwrapped.data, settings.rollout_size, View(lookat, distance, azimuth, elevation)
+    )
+    env.action_space.seed(ROLLOUT_SEED)
+    frames, _ = rollout_frames(env, camera, lambda _obs: env.action_space.sample(), seed=ROLLOUT_SEED)
+    camera.close()
+    path = OUT / "rollouts" / f"{LANDING_OBJECT}-leap-random.webp"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_bytes(webp_bytes(frames, fps=env.metadata.get("render_fps", 25)))
+    env.close()
+    return path.name
+
+
+def _landing(facts: dict[str, Any], settings: GallerySettings, leap: str | None = None) -> str:
+    """The landing page's rollout figures: the Shadow hand, then the LEAP hand."""
     roll = facts.get("rollout")
     if not roll:
         return ""
-    return (
+    text = (
         f"```{{figure}} /_generated/rollouts/{LANDING_OBJECT}-random.webp\n:alt: a random policy on "
         f"{LANDING_OBJECT}\n:width: {settings.rollout_size}px\n\n"
         f"`DexRotate-{LANDING_OBJECT}-v2`, one episode (100 steps, 4 s) of a random policy: the hand must turn "
         f"the object to the translucent goal copy. Per-object pages: {{doc}}`/gallery/index`.\n```\n"
     )
+    if leap:
+        text += (
+            f"\n```{{figure}} /_generated/rollouts/{leap}\n:alt: a random policy on {LANDING_OBJECT}, LEAP hand\n"
+            f":width: {settings.rollout_size}px\n\n"
+            f'The same id on the LEAP hand (`hand="leap"`, MuJoCo Menagerie\'s model, shown by its collision '
+            "geometry), one episode of a random policy.\n```\n"
+        )
+    return text
