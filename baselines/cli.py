@@ -16,7 +16,7 @@ from typing import Any
 
 from baselines.configs import BUDGETS, CLOUD_KINDS, LITE_ENCODER, POINT_FEATURES
 from baselines.recipe import Recipe
-from dexbench.backends import BACKENDS
+from dexbench.backends import BACKENDS, DEFAULT_BACKEND
 from dexbench.hands import HANDS
 from dexbench_assets import COLLISION_MODES as COLLISIONS
 
@@ -241,7 +241,7 @@ def run_train(args: argparse.Namespace) -> int:
         recipe = _recipe(args, len(objects))
         config, env = recipe.config(), recipe.env()
         check_inputs(args.variant, objects, config, args.seed, args.encoder, args.task, args.finetune)
-        if args.backend != "cpu":
+        if args.backend != DEFAULT_BACKEND:
             from dexbench.backends import backend_class
 
             backend_class(args.backend)  # a missing extra is a one-line error before any work

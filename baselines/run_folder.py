@@ -17,6 +17,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+from dexbench.backends import DEFAULT_BACKEND
 from dexbench.env_settings import EnvSettings
 from dexbench_assets.fsio import atomic_write_json
 
@@ -63,7 +64,7 @@ def run_meta(
         "encoder": encoder,
         "finetune": bool(finetune),
         "env_kwargs": run_env_kwargs(env),
-        **({"backend": backend} if backend != "cpu" else {}),
+        **({"backend": backend} if backend != DEFAULT_BACKEND else {}),
     }
 
 

@@ -19,7 +19,7 @@ from typing import Any
 
 import dexbench
 from baselines.configs import BUDGETS, VARIANTS, TrainConfig
-from dexbench.backends import backend_class
+from dexbench.backends import DEFAULT_BACKEND, backend_class
 from dexbench.checks import is_int
 from dexbench.env_settings import EnvSettings
 from dexbench_assets.fsio import atomic_write_json, atomic_write_text
@@ -79,7 +79,7 @@ def make_vec_env(
         if observes_clouds(variant, config)
         else ()
     )
-    if backend != "cpu":
+    if backend != DEFAULT_BACKEND:
         kwargs["backend"] = backend
     return dexbench.make_sb3_vec_env(
         list(objects),

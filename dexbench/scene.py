@@ -161,7 +161,15 @@ def build_model(obj: ObjectGeometry, hand: HandSpec = SHADOW) -> mujoco.MjModel:
     A hand that rests at the zero action (``HandSpec.rest_at_zero_action``) gets its actuated joints' ``qpos0``
     (what every reset starts from) at their actuators' range centres.
     """
-    model = build_mjspec(obj, hand).compile()
+    return rest_pose(build_mjspec(obj, hand).compile(), hand)
+
+
+def rest_pose(model: mujoco.MjModel, hand: HandSpec) -> mujoco.MjModel:
+    """``model`` with ``hand``'s reset pose (``qpos0``, what every reset starts from).
+
+    A hand that rests at the zero action (``HandSpec.rest_at_zero_action``) gets its actuated joints at their
+    actuators' range centres; any other is unchanged.
+    """
     if hand.rest_at_zero_action:
         for name in hand.actuators:
             actuator = model.actuator(name)

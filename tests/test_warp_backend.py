@@ -269,3 +269,35 @@ def test_the_geometry_variant_collects_on_the_device_with_its_clouds() -> None:
         assert trainer.env_steps == 8
     finally:
         env.close()
+
+
+def test_the_leap_hand_runs_on_warp_as_on_cpu() -> None:
+    """The LEAP hand's worlds: its 45-d observation, resets, and K steps from the cpu backend's states within
+    TOLERANCE (measured on Warp's CPU device: 3e-5 m, 7e-4 rad, 4e-4 rad)."""
+    import os
+    from pathlib import Path
+
+    from dexbench.hands import get_hand
+    from dexbench.layout import observation_layout
+
+    if not (Path(os.environ.get("DEXBENCH_HAND_SOURCE", "")) / "leap_hand" / "right_hand.xml").is_file():
+        pytest.skip("the LEAP hand's model: set DEXBENCH_HAND_SOURCE (<repo>/../shared/hands/mujoco_menagerie)")
+    kwargs = {"num_envs": 2, "object_name": ["cube", "mug"], "collision": "convex_hull", "hand": "leap"}
+    cpu, warp = DexHandVectorEnv(**kwargs), DexHandVectorEnv(**kwargs, backend="warp")
+    a, _ = cpu.reset(seed=1)
+    b, _ = warp.reset(seed=1)
+    layout = observation_layout(get_hand("leap").joints)
+    assert a["observation"].shape == b["observation"].shape == (2, layout[-1].stop)
+    for w in range(warp.num_envs):
+        warp.backend.load_data(w, cpu.get_data(w))
+    rng = np.random.default_rng(0)
+    for _ in range(K_STEPS):
+        actions = rng.uniform(-0.3, 0.3, size=(2, 16))
+        a, *_ = cpu.step(actions)
+        b, *_ = warp.step(actions)
+    pos, hand = layout.object_pos.slice, layout.hand_qpos.slice
+    assert np.abs(a["observation"][:, pos] - b["observation"][:, pos]).max() <= TOLERANCE["object_pos"]
+    assert quat_angle(a["achieved_goal"], b["achieved_goal"]).max() <= TOLERANCE["object_angle"]
+    assert np.abs(a["observation"][:, hand] - b["observation"][:, hand]).max() <= TOLERANCE["hand_qpos"]
+    cpu.close()
+    warp.close()

@@ -77,14 +77,15 @@ class WorldModel:
         counts = [piece_count(s) for s in self.sims]
         template = self.sims[int(np.argmax(counts))]
         self.pieces = max(counts)
-        mjspec = scene.build_mjspec(template.object_model.geometry)
+        hand = template.object_model.hand
+        mjspec = scene.build_mjspec(template.object_model.geometry, hand)
         for sim in self.sims:
             if sim is template:
                 continue
             for i, path in enumerate(sim.object_model.geometry.collision_meshes):
                 mesh = mjspec.add_mesh(name=STORED.format(sim.name, i), file=str(path))
                 mesh.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_CONVEX  # keeps the hull graph
-        self.model = mjspec.compile()
+        self.model = scene.rest_pose(mjspec.compile(), hand)
         self.template = template.name
         self.piece_geoms = np.array([self.model.geom(PIECE.format(k)).id for k in range(self.pieces)])
         self._check_layout()
