@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from baselines.configs import BUDGETS, CLOUD_KINDS, LITE_ENCODER, POINT_FEATURES
+from baselines.configs import BUDGETS, CLOUD_KINDS, LITE_ENCODER, POINT_FEATURES, variant_spec
 from baselines.recipe import Recipe
 from dexbench.backends import BACKENDS, DEFAULT_BACKEND
 from dexbench.hands import HANDS
@@ -102,11 +102,11 @@ def register(subparsers: Any) -> None:
         p = sub.add_parser(variant, help=text)
         p.set_defaults(func=run_train, variant=variant)
         _add_run_options(p)
-        if variant == "oracle":
+        if variant_spec(variant).one_object:
             p.add_argument("--object", required=True)
         else:
             p.add_argument("--objects", nargs="+", help="training objects (default: the budget's)")
-        if variant == "geometry":
+        if variant_spec(variant).geometry:
             p.add_argument(
                 "--encoder",
                 help="checkpoint from `dexbench train encoder` (every point feature but constant needs one)",
@@ -217,7 +217,7 @@ def _objects(args: argparse.Namespace) -> tuple[str, ...]:
     from baselines.configs import BUDGETS
     from dexbench.objects import objects_of
 
-    if args.variant == "oracle":
+    if variant_spec(args.variant).one_object:
         return objects_of([args.object])
     if args.objects:
         names = objects_of(list(args.objects))
@@ -247,7 +247,7 @@ def run_train(args: argparse.Namespace) -> int:
             backend_class(args.backend)  # a missing extra is a one-line error before any work
     except (ValueError, FileNotFoundError, LookupError, ImportError) as err:
         return _fail(err)
-    label = args.object if args.variant == "oracle" else len(objects)
+    label = args.object if variant_spec(args.variant).one_object else len(objects)
     run_dir = Path(args.run_dir or f"runs/{args.task}-{args.variant}-{label}-{args.budget}-s{args.seed}")
     try:
         model = train(
@@ -270,7 +270,11 @@ def run_train(args: argparse.Namespace) -> int:
         return _fail(err)
     # An oracle is evaluated on its own object; multi-task policies on the held-out split.
     command = eval_command(
-        run_dir, "test", objects if args.variant == "oracle" else None, args.task, BUDGETS[args.budget].track
+        run_dir,
+        "test",
+        objects if variant_spec(args.variant).one_object else None,
+        args.task,
+        BUDGETS[args.budget].track,
     )
     print(f"saved {model}\nevaluate with:\n  {command}")
     return 0

@@ -12,14 +12,46 @@ the networks and the budget to what a CPU can do.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from types import MappingProxyType
 from typing import Any
 
 from dexbench.env_settings import EnvSettings
 from dexbench.eval.protocol import LITE1_ENV, LITE2_ENV
 from dexbench.geometry import GOAL_POSES
 
-VARIANTS = ("oracle", "multitask", "geometry")
+
+@dataclass(frozen=True)
+class Variant:
+    """A baseline variant as data: what its runs train on and which network they use.
+
+    Attributes:
+        name: its key (``dexbench train <name>``, a sweep method's ``variant``).
+        one_object: it trains on one object (the oracle; a multi-task config is sized to its objects instead).
+        geometry: the geometry-aware network (a point branch beside the state; clouds, unless its point feature
+            is the constant control's), which loads a pre-trained encoder.
+    """
+
+    name: str
+    one_object: bool = False
+    geometry: bool = False
+
+
+#: The variants by name: the single-object oracle, vanilla multi-task, geometry-aware multi-task.
+VARIANT_SPECS: Mapping[str, Variant] = MappingProxyType(
+    {v.name: v for v in (Variant("oracle", one_object=True), Variant("multitask"), Variant("geometry", geometry=True))}
+)
+VARIANTS: tuple[str, ...] = tuple(VARIANT_SPECS)
+
+
+def variant_spec(name: str) -> Variant:
+    """The :class:`Variant` of ``name``; ``ValueError`` naming the variants."""
+    if name not in VARIANT_SPECS:
+        raise ValueError(f"variant must be one of {VARIANTS}, got {name!r:.60}")
+    return VARIANT_SPECS[name]
+
+
 #: Cloud kinds of a training run (``TrainConfig.clouds``; ``baselines.clouds.make_settings``): ``surface`` (the
 #: wrapper's defaults: area-weighted surface points with face normals, one normalisation per object) or
 #: ``original`` (the original code's, ``wrappers.py:38-55``: MuJoCo's mesh vertices drawn uniformly, the original

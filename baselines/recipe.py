@@ -19,7 +19,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from baselines.configs import BUDGETS, VARIANTS, Budget, TrainConfig
+from baselines.configs import BUDGETS, Budget, TrainConfig, variant_spec
 from dexbench.env_settings import EnvSettings
 
 _FIELDS = frozenset(f.name for f in dataclasses.fields(TrainConfig))
@@ -41,8 +41,7 @@ class Recipe:
     def __post_init__(self) -> None:
         if self.budget not in BUDGETS:
             raise ValueError(f"budget must be one of {sorted(BUDGETS)}, got {self.budget!r}")
-        if self.variant not in VARIANTS:
-            raise ValueError(f"variant must be one of {VARIANTS}, got {self.variant!r}")
+        variant_spec(self.variant)  # a ValueError naming the variants
         unknown = sorted(set(self.overrides) - _FIELDS)
         if unknown:
             raise ValueError(f"unknown TrainConfig field(s) {unknown}")
@@ -60,7 +59,7 @@ class Recipe:
             )
         if self.easy:
             easy_env(self.task)  # the task has an easy preset
-        self.config().check(1 if self.variant == "oracle" or self.n_objects is None else self.n_objects)
+        self.config().check(1 if variant_spec(self.variant).one_object or self.n_objects is None else self.n_objects)
 
     @property
     def spec(self) -> Budget:
@@ -71,7 +70,7 @@ class Recipe:
         """The resolved training config."""
         from baselines.train import budget_config
 
-        n = None if self.variant == "oracle" else self.n_objects
+        n = None if variant_spec(self.variant).one_object else self.n_objects
         config = budget_config(self.budget, self.variant, n)
         if self.clean:
             config = self.spec.clean(config)

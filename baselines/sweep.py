@@ -382,11 +382,13 @@ def rate_key(variant: str, config: Any) -> str:
     A geometry run whose point feature is not the encoder's per batch names it: ``geometry-cached/256/128``,
     ``geometry-constant/256`` (no clouds).
     """
+    from baselines.configs import variant_spec
+
     points = getattr(config, "point_features", "encoder")
-    if variant == "geometry" and points != "encoder":
-        variant = f"geometry-{points}"
-    key = f"{variant}/{config.hidden[0]}"
-    return key if variant == "geometry-constant" or not variant.startswith("geometry") else f"{key}/{config.num_points}"
+    geometry = variant_spec(variant).geometry
+    label = f"{variant}-{points}" if geometry and points != "encoder" else variant
+    key = f"{label}/{config.hidden[0]}"
+    return f"{key}/{config.num_points}" if geometry and points != "constant" else key
 
 
 def estimate(spec: SweepSpec, rates: dict[str, Any] | None = None) -> dict[str, Any]:

@@ -193,7 +193,7 @@ def _objects(path: Path, key: str, value: Any) -> tuple[str, tuple[str, ...]]:
 
 
 def _method(path: Path, index: int, raw: Any, budget: str) -> list[Method]:
-    from baselines.configs import BUDGETS, POINT_FEATURES, VARIANTS
+    from baselines.configs import BUDGETS, POINT_FEATURES, VARIANTS, variant_spec
 
     key = f"methods[{index}]"
     if not isinstance(raw, dict):
@@ -206,7 +206,8 @@ def _method(path: Path, index: int, raw: Any, budget: str) -> list[Method]:
         raise _fail(path, f"{key}.variant", f"{variant!r}: one of {[*VARIANTS, *EVAL_ONLY]}")
     encoder = raw.get("encoder")
     points = raw.get("point_features")
-    if points is not None and (variant != "geometry" or points not in POINT_FEATURES):
+    geometry = variant in VARIANTS and variant_spec(variant).geometry
+    if points is not None and (not geometry or points not in POINT_FEATURES):
         raise _fail(path, f"{key}.point_features", f"{points!r}: the geometry variant's, one of {list(POINT_FEATURES)}")
     for flag in ("clean", "per_object"):
         if flag in raw and not isinstance(raw[flag], bool):
@@ -214,9 +215,9 @@ def _method(path: Path, index: int, raw: Any, budget: str) -> list[Method]:
     if points == "constant":
         if encoder is not None:
             raise _fail(path, f"{key}.encoder", "the constant-feature control has no PointNet: drop encoder")
-    elif variant == "geometry" and encoder != "pretrain" and not (isinstance(encoder, str) and Path(encoder).is_file()):
+    elif geometry and encoder != "pretrain" and not (isinstance(encoder, str) and Path(encoder).is_file()):
         raise _fail(path, f"{key}.encoder", 'the geometry variant needs encoder = "pretrain" or an encoder.pt path')
-    if variant != "geometry" and encoder is not None:
+    if not geometry and encoder is not None:
         raise _fail(path, f"{key}.encoder", f"only the geometry variant takes an encoder, not {variant}")
     name = raw.get("name")
     if name is not None and not (isinstance(name, str) and re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9 ._+()-]{0,79}", name)):
@@ -239,7 +240,7 @@ def _method(path: Path, index: int, raw: Any, budget: str) -> list[Method]:
                 label,
                 name,
                 encoder,
-                bool(raw.get("per_object", variant == "oracle")),
+                bool(raw.get("per_object", variant_spec(variant).one_object)),
                 bool(raw.get("clean", False)),
                 points,
             )

@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import dexbench
-from baselines.configs import BUDGETS, VARIANTS, TrainConfig
+from baselines.configs import BUDGETS, TrainConfig, variant_spec
 from dexbench.backends import DEFAULT_BACKEND, backend_class
 from dexbench.checks import is_int
 from dexbench.env_settings import EnvSettings
@@ -38,7 +38,7 @@ def budget_config(budget: str, variant: str, n_objects: int | None = None) -> Tr
     if budget not in BUDGETS:
         raise ValueError(f"budget must be one of {sorted(BUDGETS)}, got {budget!r}")
     config = BUDGETS[budget].configs[variant]
-    if variant == "oracle" or n_objects is None:
+    if variant_spec(variant).one_object or n_objects is None:
         return config
     base = len(objects_of(BUDGETS[budget].multitask_objects))
     envs_per_object = max(1, config.num_envs // base)
@@ -94,14 +94,14 @@ def make_vec_env(
 
 def observes_clouds(variant: str, config: TrainConfig) -> bool:
     """Whether a run observes point clouds: the geometry variant, but for its constant-feature control."""
-    return variant == "geometry" and config.observes_clouds
+    return variant_spec(variant).geometry and config.observes_clouds
 
 
 def _policy(variant: str, config: TrainConfig, cloud: Any, finetune: bool) -> tuple[Any, dict[str, Any]]:
     from baselines.geometry_nets import GeometryPolicy
 
     kwargs: dict[str, Any] = {"net_arch": list(config.hidden)}
-    if variant != "geometry":
+    if not variant_spec(variant).geometry:
         return "MultiInputPolicy", kwargs
     kwargs["geometry"] = {
         "in_channels": 2 * cloud.channels,
@@ -133,8 +133,7 @@ def make_model(
     from baselines.clouds import run_settings
     from baselines.sb3_ext import DexDDPG
 
-    if variant not in VARIANTS:
-        raise ValueError(f"variant must be one of {VARIANTS}, got {variant!r}")
+    variant_spec(variant)  # a ValueError naming the variants
     policy, policy_kwargs = _policy(variant, config, cloud or run_settings(config), finetune)
     return DexDDPG(
         policy,
@@ -218,18 +217,17 @@ def check_inputs(
     from dexbench.tasks import get_task
 
     get_task(task)  # a ValueError naming the tasks
-    if variant not in VARIANTS:
-        raise ValueError(f"variant must be one of {VARIANTS}, got {variant!r}")
+    variant_spec(variant)  # a ValueError naming the variants
     if not is_int(seed) or not 0 <= seed < 2**32:
         raise ValueError(f"--seed must be an integer in [0, 2**32), got {seed!r}")
     config.check(len(objects))
-    if variant == "geometry" and not config.observes_clouds:
+    if variant_spec(variant).geometry and not config.observes_clouds:
         if encoder is not None or finetune:
             raise ValueError(
                 "the constant-feature control (point_features='constant') has no PointNet: drop "
                 "--encoder and --finetune"
             )
-    elif variant == "geometry":
+    elif variant_spec(variant).geometry:
         if finetune and config.point_features == "cached":
             raise ValueError("point_features='cached' stores a frozen encoder's feature: it cannot --finetune")
         if encoder is None:
