@@ -113,6 +113,7 @@ def _render_object(name: str, settings: GallerySettings, rollout: bool, timing: 
     save_png(camera.frame(), OUT / "gallery" / settings.mode / f"{name}.png")
     camera.close()
     facts = _facts(name, env, settings)
+    facts["leap_still"] = _leap_still(name, settings)
     t1 = time.perf_counter()
     timing["stills"] += t1 - t0
     if rollout:
@@ -232,21 +233,46 @@ def _split_header(split: str, settings: GallerySettings) -> str:
 LEAP_VIEW = (-0.02, 0.03, 0.17), 0.42, 150.0, -30.0
 
 
-def _leap_rollout(settings: GallerySettings) -> str | None:
-    """The landing object's random rollout on the LEAP hand (its collision geometry without the visual meshes)."""
+def _leap_env(name: str, settings: GallerySettings) -> Any:
+    """``name``'s env on the LEAP hand, reset with the docs' seed (its missing visual meshes not said each time)."""
     import warnings
 
     import gymnasium as gym
-    from docgen_render import Camera, View, rollout_frames, webp_bytes
 
-    lookat, distance, azimuth, elevation = LEAP_VIEW
+    import dexbench
+
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message="the leap hand's model folder lacks")
-        env = gym.make(f"DexRotate-{LANDING_OBJECT}-v2", collision=settings.collision, hand="leap")
+        env = gym.make(dexbench.env_id(name), collision=settings.collision, hand="leap")
         env.reset(seed=ROLLOUT_SEED)
-    camera = Camera(
-        env.unwrapped.model, env.unwrapped.data, settings.rollout_size, View(lookat, distance, azimuth, elevation)
-    )
+    return env
+
+
+def _leap_camera(env: Any, size: int) -> Any:
+    from docgen_render import Camera, View
+
+    lookat, distance, azimuth, elevation = LEAP_VIEW
+    return Camera(env.unwrapped.model, env.unwrapped.data, size, View(lookat, distance, azimuth, elevation))
+
+
+def _leap_still(name: str, settings: GallerySettings) -> bool:
+    """A still of ``name`` on the LEAP hand after ``reset(seed=0)`` (for its object page)."""
+    from docgen_render import save_png
+
+    env = _leap_env(name, settings)
+    camera = _leap_camera(env, settings.size)
+    save_png(camera.frame(), OUT / "gallery" / settings.mode / f"{name}-leap.png")
+    camera.close()
+    env.close()
+    return True
+
+
+def _leap_rollout(settings: GallerySettings) -> str | None:
+    """The landing object's random rollout on the LEAP hand (its collision geometry without the visual meshes)."""
+    from docgen_render import rollout_frames, webp_bytes
+
+    env = _leap_env(LANDING_OBJECT, settings)
+    camera = _leap_camera(env, settings.rollout_size)
     env.action_space.seed(ROLLOUT_SEED)
     frames, _ = rollout_frames(env, camera, lambda _obs: env.action_space.sample(), seed=ROLLOUT_SEED)
     camera.close()

@@ -54,6 +54,17 @@ def _scores_by_object() -> dict[str, list[list[str]]]:
     return rows
 
 
+def _leap(fact: dict[str, Any], settings: Any) -> str:
+    """The object on the LEAP hand (a still after ``reset(seed=0)``), when this build rendered one."""
+    if not fact.get("leap_still"):
+        return ""
+    return (
+        f":::{{figure}} /_generated/gallery/{settings.mode}/{fact['name']}-leap.png\n:alt: {fact['name']} on the "
+        f'LEAP hand\n:width: {settings.size}px\n\nThe same object on the LEAP hand (`hand="leap"`, shown by its '
+        "collision geometry) after `env.reset(seed=0)`.\n:::\n\n"
+    )
+
+
 def _trained(fact: dict[str, Any], settings: Any) -> str:
     """The trained policy's rollout (a Lite v1 reference, on its settings), or a line saying there is none."""
     roll = fact.get("trained_rollout")
@@ -118,6 +129,7 @@ def _page(fact: dict[str, Any], scores: list[list[str]], settings: Any) -> str:
         + _table(["", ""], rows)
         + "::::\n\n"
         + _trained(fact, settings)
+        + _leap(fact, settings)
         + f"## Scores on `{name}`\n\nEach committed leaderboard entry's summary on this object (final success: "
         "within 0.1 rad at the last step; see {doc}`/evaluation`).\n\n" + score_text
     )
