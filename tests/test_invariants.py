@@ -1,6 +1,7 @@
 """Invariants every registered id must satisfy (in the style of dm_control's ``suite_test.py``).
 
-For each task family, each of the 114 single-object ids and the multi-object ids: gymnasium's ``check_env``, seeded
+For each hand, each task family, each of the 114 single-object ids and the multi-object ids: gymnasium's
+``check_env``, seeded
 determinism bit for bit (across env instances and across resets of one instance), no observation memory
 shared between calls or with the simulator, a randomised initial state across seeds, finite values, and
 the info contract. The fast tier runs them on ``collision="convex_hull"`` for every id (each asset is quick
@@ -10,14 +11,16 @@ objects (``tests/conftest.py``), preparing their assets.
 
 from __future__ import annotations
 
+import os
 import warnings
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from dexbench import ALL_OBJECTS, TASKS, env_id
+from dexbench import ALL_OBJECTS, HANDS, TASKS, env_id
 from dexbench.registration import MULTI_ENVS
 
 pytestmark = pytest.mark.needs_meshes
@@ -25,13 +28,29 @@ INFO_KEYS = {"is_success", "rotation_error", "dropped", "object"}
 STEPS = 5
 
 
-def _make(env_name: str, collision: str, task: str) -> gym.Env:
-    return gym.make(env_id(env_name, task), collision=collision)
+#: Every hand; the LEAP hand's model needs its source (``DEXBENCH_HAND_SOURCE``, the offline copy in CI).
+HAND_PARAMS = [
+    pytest.param(
+        name,
+        marks=pytest.mark.skipif(
+            name == "leap"
+            and not (Path(os.environ.get("DEXBENCH_HAND_SOURCE", "")) / "leap_hand" / "right_hand.xml").is_file(),
+            reason="the LEAP hand's model: set DEXBENCH_HAND_SOURCE",
+        ),
+    )
+    for name in HANDS
+]
+
+
+def _make(env_name: str, collision: str, task: str, hand: str = "shadow") -> gym.Env:
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="the leap hand's model folder lacks")
+        return gym.make(env_id(env_name, task), collision=collision, hand=hand)
 
 
 def _rollout(env: gym.Env, seed: int) -> tuple[bytes, list[str]]:
     """Bytes of a seeded trajectory (observations, goals, rewards, infos) and the objects it visited."""
-    actions = np.random.default_rng(seed).uniform(-1, 1, (STEPS, 20)).astype(np.float32)
+    actions = np.random.default_rng(seed).uniform(-1, 1, (STEPS, *env.action_space.shape)).astype(np.float32)
     obs, info = env.reset(seed=seed)
     parts, objects = [obs["observation"], obs["desired_goal"]], [info["object"]]
     for action in actions:
@@ -53,13 +72,15 @@ def _check_values(env: gym.Env, obs: dict, info: dict) -> None:
             assert not np.shares_memory(value, buffer)
 
 
-def _check_invariants(env_name: str, collision: str = "convex_hull", task: str = "rotate") -> None:
-    env = _make(env_name, collision, task)
+def _check_invariants(
+    env_name: str, collision: str = "convex_hull", task: str = "rotate", hand: str = "shadow"
+) -> None:
+    env = _make(env_name, collision, task, hand)
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*Box observation space (minimum|maximum) value is.*infinity")
         check_env(env.unwrapped, skip_render_check=True)  # also checks that no two calls share returned data
     first, objects = _rollout(env, seed=11)
-    twin_bytes, twin_objects = _rollout(_make(env_name, collision, task), seed=11)
+    twin_bytes, twin_objects = _rollout(_make(env_name, collision, task, hand), seed=11)
     assert first == twin_bytes and objects == twin_objects, "same seed, another env instance: another trajectory"
     assert _rollout(env, seed=11)[0] == first, "a seeded reset does not fully re-seed the env"
     starts = [env.reset(seed=seed)[0] for seed in (1, 2)]
@@ -76,19 +97,22 @@ def _check_invariants(env_name: str, collision: str = "convex_hull", task: str =
     env.close()
 
 
+@pytest.mark.parametrize("hand", HAND_PARAMS)
 @pytest.mark.parametrize("task", list(TASKS))
 @pytest.mark.parametrize("name", ALL_OBJECTS)
-def test_single_object_id(name: str, task: str) -> None:
-    _check_invariants(name, task=task)
+def test_single_object_id(name: str, task: str, hand: str) -> None:
+    _check_invariants(name, task=task, hand=hand)
 
 
+@pytest.mark.parametrize("hand", HAND_PARAMS)
 @pytest.mark.parametrize("task", list(TASKS))
 @pytest.mark.parametrize("label", sorted(MULTI_ENVS))
-def test_multi_object_id(label: str, task: str) -> None:
-    _check_invariants(label, task=task)
+def test_multi_object_id(label: str, task: str, hand: str) -> None:
+    _check_invariants(label, task=task, hand=hand)
 
 
 @pytest.mark.coacd
+@pytest.mark.parametrize("hand", HAND_PARAMS)
 @pytest.mark.parametrize("task", list(TASKS))
-def test_single_object_id_on_coacd(coacd_object: str, task: str) -> None:
-    _check_invariants(coacd_object, "coacd", task)
+def test_single_object_id_on_coacd(coacd_object: str, task: str, hand: str) -> None:
+    _check_invariants(coacd_object, "coacd", task, hand)
