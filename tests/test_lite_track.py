@@ -251,6 +251,7 @@ V2_METHODS = {
     "vanilla multi-task (DDPG+HER)",
     "geometry-aware multi-task clean (DDPG+HER)",
     "architecture control (DDPG+HER)",
+    "geometry-aware multi-task (DDPG+HER)",
 }
 
 
