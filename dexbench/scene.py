@@ -24,6 +24,12 @@ OBJECT_RGBA = (0.85, 0.55, 0.3, 1.0)
 TARGET_RGBA = (0.2, 0.45, 1.0, 0.5)
 #: Damping of the object's free joint, as in the original scene.
 OBJECT_JOINT_DAMPING = 0.01
+#: The object's own contact parameters, on every hand (MuJoCo's defaults, which the Shadow hand's scene keeps): a
+#: hand model's default class (the LEAP hand's: friction 0.2, a stiff ``solref``) never reaches the object, so the
+#: object is the same on both hands and only the hand differs.
+OBJECT_FRICTION = (1.0, 0.005, 0.0001)
+OBJECT_SOLREF = (0.02, 1.0)
+OBJECT_SOLIMP = (0.9, 0.95, 0.001, 0.5, 2.0)
 #: Height above the palm point where the object body (and, offset, the marker) sit in the compiled model; reset
 #: moves both.
 PLACEHOLDER_HEIGHT = 0.05
@@ -117,6 +123,9 @@ def _add_object_body(mjspec: mujoco.MjSpec, obj: ObjectGeometry, hull_names: lis
             pos=geom_pos,
             quat=geom_quat,
             condim=4,
+            friction=list(OBJECT_FRICTION),
+            solref=list(OBJECT_SOLREF),
+            solimp=list(OBJECT_SOLIMP),
             group=3,
             density=0,
             rgba=[0.4, 0.4, 0.9, 0.3],
