@@ -1,4 +1,4 @@
-"""Hands as values: the Shadow hand is one HandSpec, passed to the scene, the spaces, the spawn frame and the layout."""
+"""Hands as values: each hand is one HandSpec, passed to the scene, the spaces, the spawn frame and the layout."""
 
 from __future__ import annotations
 
@@ -17,10 +17,10 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def test_the_hands_are_listed_and_frozen():
-    assert list(HANDS) == ["shadow"] and DEFAULT_HAND == "shadow" and get_hand("shadow") is SHADOW
+    assert list(HANDS) == ["shadow", "leap"] and DEFAULT_HAND == "shadow" and get_hand("shadow") is SHADOW
     assert get_hand(SHADOW) is SHADOW and isinstance(SHADOW, HandSpec)
-    with pytest.raises(ValueError, match=r"hand must be one of \['shadow'\], got 'leap'"):
-        get_hand("leap")
+    with pytest.raises(ValueError, match=r"hand must be one of \['shadow', 'leap'\], got 'allegro'"):
+        get_hand("allegro")
     with pytest.raises(AttributeError):
         SHADOW.palm_surface_z = 0.2  # type: ignore[misc]
     assert SHADOW.action_dim == 20 and len(SHADOW.joints) == 24 and OBS_LAYOUT == observation_layout(SHADOW.joints)
@@ -52,5 +52,6 @@ def test_an_evaluation_may_name_its_hand():
     from dexbench.env_settings import EnvSettings
 
     assert EnvSettings.from_kwargs({"collision": "coacd", "hand": "shadow"}) == EnvSettings()
+    assert EnvSettings(hand="leap").to_json() == {"collision": "coacd", "hand": "leap"}
     with pytest.raises(ValueError, match="hand must be one of"):
-        EnvSettings(hand="leap")
+        EnvSettings(hand="allegro")
