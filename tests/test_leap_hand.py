@@ -206,3 +206,12 @@ def test_the_leaderboard_has_a_table_per_hand():
     body = {key: text for key, _, text in build_sections(root)}[("rotate", "hull")]
     shadow, _, leap_part = body.partition("### LEAP hand")
     assert "| 1 | random |" in shadow and all(p.name in leap_part for p in leap) and "random (LEAP hand)" in leap_part
+
+
+def test_the_vector_env_renders_the_leap_hand_as_the_single_env():
+    kwargs = {"hand": "leap", "collision": "convex_hull", "render_mode": "rgb_array", "width": 96, "height": 96}
+    vec = gym.make_vec("DexRotate-cube-v2", num_envs=1, vectorization_mode="vector_entry_point", **kwargs)
+    env = gym.make("DexRotate-cube-v2", **kwargs)
+    vec.reset(seed=0)
+    env.reset(seed=0)
+    np.testing.assert_array_equal(vec.render()[0], env.render())

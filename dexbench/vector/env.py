@@ -392,7 +392,7 @@ class DexHandVectorEnv(VectorEnv):
 
     def render_sub_env(self, index: int, camera: str = "default") -> np.ndarray:
         """An RGB image (height, width, 3) of sub-env ``index``, from a camera of ``scene.CAMERAS``."""
-        view = scene.render_camera(camera)
+        view = scene.render_camera(camera, self.hand)
         name = self._object_of(index)
         renderer = self._renderers.get(name)
         if renderer is None:
