@@ -289,10 +289,11 @@ def test_rollout_animates(site: Path, server: str, browser, key: str) -> None:
 def test_leaderboard_rows(server: str, browser) -> None:
     """Per task and track: one row per ranked method in the ranked table, then the probability-of-improvement
     matrix (two or more ranked methods on the held-out split), then one row per other entry (custom subsets,
-    superseded) in a last table."""
+    superseded) in a last table; then one sub-table per other hand with entries."""
     from dexbench.eval.leaderboard import is_ranked, table_key
     from dexbench.eval.tables import build_sections
-    from dexbench.eval.validation import load_result
+    from dexbench.eval.validation import load_result, result_env
+    from dexbench.hands import DEFAULT_HAND
 
     entries = [load_result(p) for p in (REPO / "leaderboard" / "entries").glob("*.json")]
     sections = build_sections(REPO / "leaderboard" / "entries")
@@ -302,12 +303,14 @@ def test_leaderboard_rows(server: str, browser) -> None:
         assert containers.count() == len(sections)
         for n, (key, _, _) in enumerate(sections):
             docs = [e for e in entries if table_key(e) == key]
+            others = {result_env(e).hand for e in docs} - {DEFAULT_HAND}  # each: its own sub-table, unranked
+            docs = [e for e in docs if result_env(e).hand == DEFAULT_HAND]
             ranked = sorted({e["method"]["name"] for e in docs if is_ranked(e)})  # one row per method
             tested = {e["method"]["name"] for e in docs if is_ranked(e) and e["task"]["split"] == "test"}
             unranked = [e["method"]["name"] for e in docs if not is_ranked(e)]
             tables = containers.nth(n).locator("table")
             count = bool(ranked) + (len(tested) >= 2) + bool(unranked)
-            assert tables.count() == count, key
+            assert tables.count() == count + len(others), key
             for index, methods, column in ((0, ranked, 1), (count - 1, unranked, 1)):  # after the rank or number
                 if not methods:
                     continue

@@ -203,6 +203,7 @@ def test_the_leaderboard_has_a_table_per_hand():
     root = Path(__file__).resolve().parents[1] / "leaderboard" / "entries"
     leap = [p for p in root.glob("*.json") if result_env(load_result(p)).hand == "leap"]
     assert len(leap) >= 4 and not any(is_ranked(load_result(p)) for p in leap)
+    leap = [p for p in leap if load_result(p).get("track") == "hull"]
     body = {key: text for key, _, text in build_sections(root)}[("rotate", "hull")]
     shadow, _, leap_part = body.partition("### LEAP hand")
     assert "| 1 | random |" in shadow and all(p.name in leap_part for p in leap) and "random (LEAP hand)" in leap_part

@@ -14,7 +14,8 @@ from dexbench.eval.leaderboard import entry_name, is_ranked, superseded
 from dexbench.eval.policy import model_sha256
 from dexbench.eval.protocol import LITE1_ENV, LITE2_ENV, TRACKS
 from dexbench.eval.tables import build_sections
-from dexbench.eval.validation import ResultValidationError, load_result, validate_result
+from dexbench.eval.validation import ResultValidationError, load_result, result_env, validate_result
+from dexbench.hands import DEFAULT_HAND
 from dexbench.objects import LITE_TRAIN_OBJECTS, SPLITS, TRAIN_OBJECTS
 from dexbench.tasks import rotate
 
@@ -256,7 +257,12 @@ V2_METHODS = {
 
 
 def _v2_entries() -> dict[str, dict]:
-    return {name: doc for name, doc in _lite_entries().items() if not superseded(doc)}
+    """The Lite v2 entries of the track's hand (another hand's, such as the LEAP pilot's, are unranked there)."""
+    return {
+        name: doc
+        for name, doc in _lite_entries().items()
+        if not superseded(doc) and result_env(doc).hand == DEFAULT_HAND
+    }
 
 
 def test_lite_v2_references_are_ranked_with_their_checkpoints():

@@ -160,10 +160,12 @@ def improvement_table(rows: list[dict[str, Any]]) -> str:
     text = (
         "\nProbability of improvement on the held-out objects, P(row > column) [95% CI] (rliable: per object, "
         "the share of run pairs where the row's run scores higher, ties one half, averaged over objects; "
-        "stratified bootstrap of the runs):\n\n"
+        "stratified bootstrap of the runs): "
     )
-    text += "| P(row > column) | " + " | ".join(names) + " |\n|---|" + "---|" * len(names) + "\n"
-    for name, _ in tested:
+    numbers = [f"({i})" for i in range(1, len(names) + 1)]
+    text += "; ".join(f"{n} {name}" for n, name in zip(numbers, names, strict=True)) + ".\n\n"
+    text += "| P(row > column) | " + " | ".join(numbers) + " |\n|---|" + "---|" * len(names) + "\n"
+    for number, (name, _) in zip(numbers, tested, strict=True):
         cells = []
         for other, _ in tested:
             if other == name:
@@ -173,7 +175,7 @@ def improvement_table(rows: list[dict[str, Any]]) -> str:
                 scores[name], scores[other], reps=BOOTSTRAP["reps"], level=BOOTSTRAP["level"], seed=BOOTSTRAP["seed"]
             )
             cells.append(f"{ci.estimate:.2f} [{ci.low:.2f}, {ci.high:.2f}]")
-        text += f"| {escape_cell(name)} | " + " | ".join(cells) + " |\n"
+        text += f"| {number} | " + " | ".join(cells) + " |\n"
     return text
 
 
