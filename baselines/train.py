@@ -272,7 +272,8 @@ def _checkpoint(run_dir: Path, trainer: Any) -> None:
     """Model + normaliser, episodes and counters: what ``resume`` needs.
 
     The model and episodes go to new files named by the cycle; ``state.json``, written atomically last, names
-    them. A process killed at any point leaves the previous checkpoint whole (its files go only after the swap).
+    them. A process killed at any point leaves the previous checkpoint whole (its files go only after the swap); what a
+    killed one left behind (a half-written temp file, the files it had not yet removed) goes at the next checkpoint.
     """
     ckpt = run_dir / "checkpoints"
     ckpt.mkdir(parents=True, exist_ok=True)
@@ -283,7 +284,10 @@ def _checkpoint(run_dir: Path, trainer: Any) -> None:
     trainer.model.save(ckpt / files["model"])
     trainer.replay.save(ckpt / files["replay"])
     atomic_write_json(ckpt / "state.json", {"env_steps": trainer.env_steps, "cycles": trainer.cycles, **files})
-    for name in set(old.values()) - set(files.values()):
+    stale = set(old.values()) | {
+        p.name for p in ckpt.iterdir() if any(r.fullmatch(p.name) for r in CHECKPOINT_NAMES.values())
+    }
+    for name in stale - set(files.values()):  # the previous checkpoint's, and any a killed run left unswept
         (ckpt / name).unlink(missing_ok=True)
 
 

@@ -854,3 +854,27 @@ def test_easy_never_replaces_a_budgets_own_env_settings(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "--easy: budget lite2 has its own env settings" in err and "smoke" in err and len(err.splitlines()) == 1
     assert not run.exists()
+
+
+def test_a_checkpoint_sweeps_what_a_killed_run_left(tmp_path):
+    """Files a run killed mid-checkpoint left (the previous checkpoint's, not yet removed; a half-written temp
+    file) go at the next checkpoint; only its own files and state.json stay."""
+    import json
+    from pathlib import Path
+    from types import SimpleNamespace
+
+    from baselines.train import _checkpoint
+
+    ckpt = tmp_path / "checkpoints"
+    ckpt.mkdir()
+    for name in ("latest-1.zip", "latest-2.zip", "replay-2.npz", ".replay-3.npz.abc.tmp", "notes.txt"):
+        (ckpt / name).write_text("x")
+    (ckpt / "state.json").write_text(
+        json.dumps({"env_steps": 2, "cycles": 2, "model": "latest-2.zip", "replay": "replay-2.npz"})
+    )
+    save = lambda path: Path(path).write_text("y")  # noqa: E731
+    trainer = SimpleNamespace(
+        cycles=3, env_steps=3, model=SimpleNamespace(save=save), replay=SimpleNamespace(save=save)
+    )
+    _checkpoint(tmp_path, trainer)
+    assert sorted(p.name for p in ckpt.iterdir()) == ["latest-3.zip", "notes.txt", "replay-3.npz", "state.json"]
