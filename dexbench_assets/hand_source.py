@@ -98,7 +98,7 @@ def _cached(source: HandSource) -> pathlib.Path:
     tmp = pathlib.Path(tempfile.mkdtemp(dir=folder.parent, prefix=f".{folder.name}."))
     try:
         for file in source.required:
-            data = _fetch_url(source.url(file), f"hand file {file.path}")
+            data = _fetch_url(source.url(file), file.path, f"hand file {file.path}", _fix(source))
             _verify(source, file, data, source.url(file))
             (tmp / file.path).parent.mkdir(parents=True, exist_ok=True)
             atomic_write_bytes(tmp / file.path, data)

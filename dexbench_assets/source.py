@@ -144,8 +144,12 @@ def _read_capped(resp: http.client.HTTPResponse, url: str, deadline: float) -> b
     return b"".join(chunks)
 
 
-def _fetch_url(url: str, name: str) -> bytes:
-    """Download ``url`` with retries, a per-operation and a total timeout, and a size cap."""
+def _fetch_url(url: str, name: str, what: str | None = None, fix: str = _FIX) -> bytes:
+    """Download ``url`` with retries, a per-operation and a total timeout, and a size cap.
+
+    ``what``: the file in messages (default: ``the mesh of object <name>``); ``fix``: the sentence that ends them.
+    """
+    what = what or f"the mesh of object {name!r}"
     import http.client
     import urllib.error
     import urllib.request
@@ -161,17 +165,17 @@ def _fetch_url(url: str, name: str) -> bytes:
                 return _read_capped(resp, url, deadline)
         except _TooLarge as exc:
             raise MissingSourceError(
-                f"refusing the mesh of object {name!r}: {exc}, over the {MAX_DOWNLOAD_BYTES:,}-byte cap. " + _FIX
+                f"refusing {what}: {exc}, over the {MAX_DOWNLOAD_BYTES:,}-byte cap. " + fix
             ) from exc
         except urllib.error.HTTPError as exc:
             if 300 <= exc.code < 400:  # a redirect loop, or a redirect urllib will not follow: not retried
                 raise MissingSourceError(
-                    f"could not fetch the mesh of object {name!r}: HTTP {exc.code}, too many redirects or a "
-                    f"redirect that cannot be followed, for {url}. " + _FIX
+                    f"could not fetch {what}: HTTP {exc.code}, too many redirects or a "
+                    f"redirect that cannot be followed, for {url}. " + fix
                 ) from exc
             if 400 <= exc.code < 500:
                 raise MissingSourceError(
-                    f"could not fetch the mesh of object {name!r}: HTTP {exc.code} {exc.reason} for {url}. " + _FIX
+                    f"could not fetch {what}: HTTP {exc.code} {exc.reason} for {url}. " + fix
                 ) from exc
             last = exc
         except (urllib.error.URLError, http.client.HTTPException, TimeoutError, ConnectionError, OSError) as exc:
@@ -182,8 +186,8 @@ def _fetch_url(url: str, name: str) -> bytes:
     if isinstance(last, http.client.IncompleteRead):
         reason = f"the connection closed {last.expected} bytes before the end of the file"
     raise MissingSourceError(
-        f"could not fetch the mesh of object {name!r} from {url} ({HTTP_ATTEMPTS} attempts, "
-        f"{HTTP_TOTAL_TIMEOUT_S:g} s at most): {reason}. " + _FIX
+        f"could not fetch {what} from {url} ({HTTP_ATTEMPTS} attempts, "
+        f"{HTTP_TOTAL_TIMEOUT_S:g} s at most): {reason}. " + fix
     ) from last
 
 

@@ -204,6 +204,7 @@ def test_the_leaderboard_has_a_table_per_hand():
     leap = [p for p in root.glob("*.json") if result_env(load_result(p)).hand == "leap"]
     assert len(leap) >= 4 and not any(is_ranked(load_result(p)) for p in leap)
     leap = [p for p in leap if load_result(p).get("track") == "hull"]
+    assert len(leap) == 4  # random and zero, test and train
     body = {key: text for key, _, text in build_sections(root)}[("rotate", "hull")]
     shadow, _, leap_part = body.partition("### LEAP hand")
     assert "| 1 | random |" in shadow and all(p.name in leap_part for p in leap) and "random (LEAP hand)" in leap_part
@@ -216,3 +217,21 @@ def test_the_vector_env_renders_the_leap_hand_as_the_single_env():
     vec.reset(seed=0)
     env.reset(seed=0)
     np.testing.assert_array_equal(vec.render()[0], env.render())
+
+
+def test_a_failed_hand_download_names_the_hand_source(tmp_path, monkeypatch):
+    """Without a local copy the model is fetched; a failed fetch is one line naming the hand file and the fix."""
+    import urllib.error
+    import urllib.request
+
+    def offline(*args, **kwargs):
+        raise urllib.error.URLError("offline")
+
+    monkeypatch.delenv("DEXBENCH_HAND_SOURCE")
+    monkeypatch.setenv("DEXBENCH_HOME", str(tmp_path / "home"))
+    monkeypatch.setattr(urllib.request, "urlopen", offline)
+    with pytest.raises(MissingSourceError) as err:
+        hand_folder(leap_module.SOURCE)
+    message = str(err.value)
+    assert "hand file right_hand.xml" in message and "DEXBENCH_HAND_SOURCE" in message
+    assert "mesh of object" not in message and "\n" not in message
