@@ -47,9 +47,11 @@ class CpuBackend:
         self.lanes: Lanes[WorkItem] = Lanes(nthread, self._work, self._units, key=lambda item: item[0])
         self.goals = np.tile(np.array([1.0, 0.0, 0.0, 0.0]), (self.num_envs, 1))
         self._rngs: list[np.random.Generator | None] = [None] * self.num_envs
+        self.columns = hand_columns(())  # the hand's, set by plan()
 
     def plan(self, sims: list[ObjectSim]) -> None:
-        """Nothing to learn ahead: each sub-env compiles and keeps its own object's model on assignment."""
+        """Learn the hand's observation columns; each sub-env compiles and keeps its object's model on assignment."""
+        self.columns = hand_columns(sims)
 
     def assign(self, index: int, sim: ObjectSim) -> None:
         """Sub-env ``index`` runs ``sim``'s object (its batch is created if needed)."""
@@ -110,7 +112,7 @@ class CpuBackend:
         else:
             qpos, qvel, height = self._gather_rows(groups)
         parts = next(iter(self.batches.batches.values())).sim.slices if self.batches.batches else None
-        c = hand_columns(ob.sim for ob in self.batches.batches.values())
+        c = self.columns
         observation = np.zeros((n, c.dim))
         if parts is not None:
             observation[:, c.hand_qpos] = qpos[:, parts.hand_qpos]

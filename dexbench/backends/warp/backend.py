@@ -109,6 +109,7 @@ class WarpBackend:
         self.goals = np.tile(np.array([1.0, 0.0, 0.0, 0.0]), (self.num_envs, 1))
         self._start_quat = self.goals.copy()  # each row's accepted attempt's drawn orientation (the goal's start)
         self._sims: dict[str, ObjectSim] = {}
+        self.columns = hand_columns(())  # the hand's observation columns, set by plan()
         self._object_of: list[str | None] = [None] * self.num_envs
         self._world_object = np.full(self.num_envs, -1, dtype=np.int32)
         self._ctrl: np.ndarray | None = None
@@ -136,6 +137,7 @@ class WarpBackend:
         """Every object the env may run (its fixed objects or its pool): the model is built once for all of them."""
         for sim in sims:
             self._sims.setdefault(sim.name, sim)
+        self.columns = hand_columns(self._sims.values())  # every scene has one hand
         self._planned = list(dict.fromkeys([*self._planned, *(s.name for s in sims)]))
 
     def _ensure_model(self) -> None:
@@ -385,7 +387,7 @@ class WarpBackend:
     # ------------------------------------------------------------------------------------------ observe
     def observe(self) -> tuple[dict[str, np.ndarray], np.ndarray]:
         """Observation arrays of every sub-env (the hand's layout order, float64 from the device's float32)."""
-        n, c = self.num_envs, hand_columns(self._sims.values())
+        n, c = self.num_envs, self.columns
         observation, height = np.zeros((n, c.dim)), np.zeros(n)
         if self.d is not None and self._sims:
             parts = next(iter(self._sims.values())).slices
@@ -405,12 +407,12 @@ class WarpBackend:
         observation = self.observation_torch()
         with wp.ScopedDevice(self.device):
             goals = wp.to_torch(wp.array(self.goals.astype(np.float32)))
-        quat = observation[:, hand_columns(self._sims.values()).object_quat]
+        quat = observation[:, self.columns.object_quat]
         return {"observation": observation, "achieved_goal": quat, "desired_goal": goals}
 
     def observation_torch(self) -> Any:
         """The ``observation`` array (N, obs dim) as a float32 torch tensor on the device: one gather, no host copy."""
-        c = hand_columns(self._sims.values())
+        c = self.columns
         if self._columns is None:
             parts = next(iter(self._sims.values())).slices
             nq = self.world.model.nq
