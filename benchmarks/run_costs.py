@@ -2,8 +2,9 @@
 
 Usage: ``python -m benchmarks.run_costs [--folder baselines/results/lite-v2]``. Reads each run's curve
 (``<key>.csv``: the columns ``collect_s`` and ``update_s`` of ``progress.csv``) and each encoder's
-``encoder-s<k>.json`` (``train_seconds``); prints minutes per run. The figures are wall seconds of one process on
-one core, as measured where the run trained (beside whatever else ran there).
+``encoder-s<k>.json`` (``train_seconds``); prints minutes per run and the run's training success over its last
+100 cycles (``success_rate``, with exploration). The minutes are wall seconds of one process on one core, as
+measured where the run trained (beside whatever else ran there).
 """
 
 from __future__ import annotations
@@ -25,7 +26,11 @@ def main(argv: list[str] | None = None) -> int:
             rows = list(csv.DictReader(fh))
         collect = sum(float(r["collect_s"]) for r in rows) / 60
         update = sum(float(r["update_s"]) for r in rows) / 60
-        print(f"{path.stem}: {collect + update:.1f} min ({collect:.1f} collecting, {update:.1f} updating)")
+        last = [float(r["success_rate"]) for r in rows[-100:]]
+        print(
+            f"{path.stem}: {collect + update:.1f} min ({collect:.1f} collecting, {update:.1f} updating); training "
+            f"success over the last {len(last)} cycles {sum(last) / max(1, len(last)):.2f}"
+        )
     for path in sorted(folder.glob("encoder-s[0-9].json")):
         print(f"{path.stem}: {json.loads(path.read_text())['train_seconds'] / 60:.1f} min of pre-training")
     return 0
