@@ -132,8 +132,8 @@ def _settings_on(track: str, args: argparse.Namespace, card: PolicyCard | None) 
     if getattr(args, "hand", None) is not None:
         env = env.replace(hand=args.hand)
     settings = EvalSettings.for_track(spec, task, env=env)
-    if card:
-        settings = settings.replace(observation=card.observation, point_cloud=card.point_cloud)
+    if card:  # its observation and clouds; the track's episodes and steps, the env settings above
+        settings = EvalSettings.from_card(card, episodes=settings.episodes, max_steps=settings.max_steps, env=env)
     flags = (("episodes", args.episodes), ("max_steps", args.max_steps))
     overrides: dict[str, Any] = {k: v for k, v in flags if v is not None}
     observation = args.observation or settings.observation
