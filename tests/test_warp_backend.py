@@ -273,7 +273,7 @@ def test_the_geometry_variant_collects_on_the_device_with_its_clouds() -> None:
 
 def test_the_leap_hand_runs_on_warp_as_on_cpu() -> None:
     """The LEAP hand's worlds: its 45-d observation, resets, and K steps from the cpu backend's states within
-    TOLERANCE (measured on Warp's CPU device: 3e-5 m, 7e-4 rad, 4e-4 rad)."""
+    TOLERANCE (the agreement is printed, as for the Shadow hand's kinds: ``pytest -m warp -s -k leap``)."""
     import os
     from pathlib import Path
 
@@ -296,8 +296,14 @@ def test_the_leap_hand_runs_on_warp_as_on_cpu() -> None:
         a, *_ = cpu.step(actions)
         b, *_ = warp.step(actions)
     pos, hand = layout.object_pos.slice, layout.hand_qpos.slice
-    assert np.abs(a["observation"][:, pos] - b["observation"][:, pos]).max() <= TOLERANCE["object_pos"]
-    assert quat_angle(a["achieved_goal"], b["achieved_goal"]).max() <= TOLERANCE["object_angle"]
-    assert np.abs(a["observation"][:, hand] - b["observation"][:, hand]).max() <= TOLERANCE["hand_qpos"]
+    worst = {
+        "object_pos": float(np.abs(a["observation"][:, pos] - b["observation"][:, pos]).max()),
+        "object_angle": float(quat_angle(a["achieved_goal"], b["achieved_goal"]).max()),
+        "hand_qpos": float(np.abs(a["observation"][:, hand] - b["observation"][:, hand]).max()),
+    }
+    print(f"\nagreement leap after {K_STEPS} steps: {worst}")
+    assert worst["object_pos"] <= TOLERANCE["object_pos"]
+    assert worst["object_angle"] <= TOLERANCE["object_angle"]
+    assert worst["hand_qpos"] <= TOLERANCE["hand_qpos"]
     cpu.close()
     warp.close()
